@@ -1,0 +1,43 @@
+# guided_rl: two commands are all a new user needs.
+#   make demo   create .venv, install guided-rl, run a short guided-vs-partial comparison
+#   make test   create/update .venv with the dev extras and run the test suite
+PYTHON ?= python3.11
+VENV   := .venv
+BIN    := $(VENV)/bin
+# Slow learning checks run in CI (CI=true) or when asked for with SLOW=1.
+SLOW   ?= $(if $(CI),1,0)
+
+.PHONY: demo test test-slow check clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+
+$(VENV)/.installed: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -e .
+	touch $@
+
+$(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -e '.[dev]'
+	touch $@ $(VENV)/.installed
+
+demo: $(VENV)/.installed
+	$(BIN)/grl demo
+
+# pytest exits 5 when it collected no test: that must fail, never pass silently.
+test: $(VENV)/.installed-dev
+	$(BIN)/python -m pytest -q; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
+	[ $$rc -eq 0 ] || exit $$rc
+	@if [ "$(SLOW)" = "1" ]; then $(MAKE) --no-print-directory test-slow; fi
+
+test-slow: $(VENV)/.installed-dev
+	$(BIN)/python -m pytest -q -m slow; rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected" >&2; exit 1; fi; \
+	exit $$rc
+
+check: $(VENV)/.installed-dev
+	$(BIN)/ruff check guided_rl tests benchmarks
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache
