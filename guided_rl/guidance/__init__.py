@@ -1,0 +1,1 @@
+"""guided_rl.guidance."""
