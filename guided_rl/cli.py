@@ -1,0 +1,124 @@
+"""The ``grl`` command line: ``grl train``, ``grl tasks``, ``grl demo``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from guided_rl.experiments.config import REGIMES, TrainConfig
+
+
+def _parse_assignments(items: list[str] | None, flag: str) -> dict[str, Any]:
+    """``["a=1", "b=xyz"]`` -> ``{"a": 1, "b": "xyz"}`` (values parsed as JSON when they can be)."""
+    result: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"{flag} expects KEY=VALUE, got {item!r}")
+        try:
+            result[key] = json.loads(raw)
+        except json.JSONDecodeError:
+            result[key] = raw
+    return result
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train one run into a run folder",
+        description="Train one agent on one task, regime and seed; write the run folder.",
+    )
+    p.add_argument("--config", help="JSON file with TrainConfig fields (flags override it)")
+    p.add_argument("--task", help="task id, e.g. guided_rl/RockSample-4-4-v0 (see `grl tasks`)")
+    p.add_argument("--algo", help="ppo, trpo, sac or copos")
+    p.add_argument("--regime", choices=None, help=f"one of {', '.join(REGIMES)} (default guided)")
+    p.add_argument("--steps", type=int, help="training budget in environment steps")
+    p.add_argument("--seed", type=int, help="random seed (default 0)")
+    p.add_argument("--n-envs", type=int, dest="n_envs", help="vectorized environments (default 1)")
+    p.add_argument("--schedule", help="p_full shape: linear (default), exponential, cosine")
+    p.add_argument("--schedule-end", type=float, dest="schedule_end",
+                   help="fraction of training where p_full reaches 0 (default 0.5)")
+    p.add_argument("--replay-mixing", dest="replay_mixing",
+                   help="guided SAC: step (thesis, default) or sample")
+    p.add_argument("--history-length", type=int, dest="history_length",
+                   help="frames per observation (default: the task's, 5 for most)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="algo_kwargs",
+                   help="override an algorithm hyperparameter, e.g. --set n_steps=512")
+    p.add_argument("--env-set", action="append", metavar="KEY=VALUE", dest="env_kwargs",
+                   help="pass an option to the task, e.g. --env-set version=v4")
+    p.add_argument("--progress", action="store_true", dest="progress_bar",
+                   help="show a progress bar")
+    p.add_argument("--out", required=True, help="run folder to create")
+
+
+def _train(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.train import train
+
+    data: dict[str, Any] = {}
+    if args.config:
+        data.update(TrainConfig.load(args.config).to_dict())
+    for name in ("task", "algo", "regime", "steps", "seed", "n_envs", "schedule", "schedule_end",
+                 "replay_mixing", "history_length"):
+        value = getattr(args, name)
+        if value is not None:
+            data[name] = value
+    if args.progress_bar:
+        data["progress_bar"] = True
+    data.setdefault("algo_kwargs", {}).update(_parse_assignments(args.algo_kwargs, "--set"))
+    data.setdefault("env_kwargs", {}).update(_parse_assignments(args.env_kwargs, "--env-set"))
+    for required in ("task", "algo"):
+        if required not in data:
+            raise ValueError(f"--{required} is required (or give it in --config)")
+    config = TrainConfig.from_dict(data)
+    summary = train(config, args.out, argv=["grl", *argv])
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def _tasks(args: argparse.Namespace, argv: list[str]) -> int:
+    import guided_rl
+
+    for task in guided_rl.TASK_IDS:
+        print(task)
+    return 0
+
+
+def _demo(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.demo import run_demo
+
+    run_demo(steps=args.steps, seed=args.seed, out=Path(args.out))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="grl", description="Guided reinforcement learning under partial observability."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_train(sub)
+    sub.add_parser("tasks", help="list the registered guided_rl tasks")
+    demo = sub.add_parser("demo", help="a short guided-vs-partial comparison on RockSample(4,4)")
+    demo.add_argument("--steps", type=int, default=150_000, help="budget per run")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--out", default="runs/demo", help="folder for the two runs")
+    return parser
+
+
+COMMANDS = {"train": _train, "tasks": _tasks, "demo": _demo}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args, argv)
+    except ValueError as err:
+        print(f"grl {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

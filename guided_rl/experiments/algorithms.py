@@ -1,0 +1,126 @@
+"""The algorithms ``grl train`` knows, with the thesis's hyperparameters (appendix A) as defaults."""
+
+from __future__ import annotations
+
+import difflib
+import inspect
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import torch.nn as nn
+
+from guided_rl.experiments.tasks import TaskDefaults
+
+
+@dataclass(frozen=True)
+class AlgorithmSpec:
+    """How to build one algorithm."""
+
+    import_path: str
+    """``module:Class``."""
+    on_policy: bool
+    defaults: Callable[[TaskDefaults, bool], dict[str, Any]]
+    """``(task defaults, discrete actions) -> constructor keywords``."""
+
+    def load_class(self):
+        module, name = self.import_path.split(":")
+        return getattr(__import__(module, fromlist=[name]), name)
+
+
+def _ppo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
+    # Table A.2: 2048 steps, 32 minibatches, clip 0.2, GAE 0.99/0.95, 10 epochs, lr 3e-4; 64x64 tanh.
+    return dict(
+        n_steps=2048,
+        batch_size=2048 // 32,
+        clip_range=0.2,
+        gamma=0.99,
+        gae_lambda=0.95,
+        n_epochs=10,
+        learning_rate=3e-4,
+        policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh),
+    )
+
+
+def _trpo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
+    # Table A.4, mapped onto sb3-contrib as in spec copos.md §8.5; 32x32 tanh.
+    return dict(
+        n_steps=task.on_policy_batch,
+        target_kl=0.01,
+        cg_max_steps=10,
+        cg_damping=0.1,
+        gamma=0.99,
+        gae_lambda=0.98,
+        n_critic_updates=5,
+        batch_size=64,
+        learning_rate=1e-3,
+        line_search_shrinking_factor=0.5,
+        line_search_max_iter=10,
+        policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[32, 32]), activation_fn=nn.Tanh),
+    )
+
+
+def _sac(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
+    # Table A.3: batch 256, target update every step, 1 gradient step, buffer 5e5, lr 3e-4;
+    # 256x256 ReLU.
+    return dict(
+        batch_size=256,
+        target_update_interval=1,
+        gradient_steps=1,
+        train_freq=1,
+        buffer_size=500_000,
+        learning_rate=3e-4,
+        policy_kwargs=dict(net_arch=[256, 256], activation_fn=nn.ReLU),
+    )
+
+
+def _copos(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
+    # Table A.1; networks 2x32 tanh are COPOS's own defaults.
+    return dict(
+        n_steps=task.on_policy_batch,
+        target_kl=0.01,
+        entropy_bound=0.01 if discrete else "auto",
+        cg_max_steps=10,
+        cg_damping=0.1,
+        gamma=0.99,
+        gae_lambda=0.98,
+        n_critic_updates=5,
+        batch_size=64,
+        learning_rate=1e-3,
+    )
+
+
+ALGORITHMS: dict[str, AlgorithmSpec] = {
+    "ppo": AlgorithmSpec("stable_baselines3:PPO", True, _ppo),
+    "trpo": AlgorithmSpec("sb3_contrib:TRPO", True, _trpo),
+    "sac": AlgorithmSpec("stable_baselines3:SAC", False, _sac),
+    "copos": AlgorithmSpec("guided_rl.algos.copos:COPOS", True, _copos),
+}
+
+
+def constructor_keywords(cls) -> set[str]:
+    """Every keyword the constructor of ``cls`` (and the bases it forwards to) accepts."""
+    names: set[str] = set()
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        params = inspect.signature(init).parameters
+        names.update(n for n, p in params.items() if p.kind is not p.VAR_KEYWORD and n != "self")
+        if not any(p.kind is p.VAR_KEYWORD for p in params.values()):
+            break
+    return names
+
+
+def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dict[str, Any]):
+    """The algorithm class and its keywords: thesis defaults updated by ``overrides``."""
+    spec = ALGORITHMS[algo]
+    cls = spec.load_class()
+    accepted = constructor_keywords(cls)
+    for key in overrides:
+        if key not in accepted:
+            close = difflib.get_close_matches(key, sorted(accepted), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(f"{algo} has no parameter {key!r}{hint}")
+    kwargs = spec.defaults(task, discrete)
+    kwargs.update(overrides)
+    return cls, kwargs

@@ -1,0 +1,151 @@
+"""One typed config object per run: every knob of ``grl train``, validated, stored as JSON."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+REGIMES = ("full", "partial", "guided")
+REPLAY_MIXINGS = ("step", "sample")
+
+
+def _suggest(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+@dataclass
+class TrainConfig:
+    """Everything needed to rerun one training run.
+
+    Derived values (iterations, schedule end) are computed from these fields, never stored as
+    separate knobs.
+    """
+
+    task: str
+    """Gymnasium id of the task, e.g. ``guided_rl/RockSample-4-4-v0``."""
+    algo: str
+    """Algorithm: ``ppo``, ``trpo``, ``sac`` or ``copos``."""
+    regime: str = "guided"
+    """``full`` (train and test on the full view), ``partial`` or ``guided`` (GRL)."""
+    steps: int = 100_000
+    """Training budget in environment steps (all vectorized environments together)."""
+    seed: int = 0
+    """Seed of the algorithm, the environments and the guidance draws."""
+    n_envs: int = 1
+    """Number of vectorized training environments (the thesis uses 1)."""
+    history_length: int | None = None
+    """Frames per observation; ``None`` takes the task's default (5; 1 for Noisy-LunarLander)."""
+    include_flag: bool | None = None
+    """Put the full/partial flag in every frame; ``None``: task default."""
+    include_prev_action: bool | None = None
+    """Put the previous action in every frame; ``None``: task default."""
+    schedule: str = "linear"
+    """Shape of ``p_full`` for the guided regime: ``linear``, ``exponential`` or ``cosine``."""
+    schedule_end: float = 0.5
+    """Fraction of training at which ``p_full`` reaches 0 (the thesis: mid-training)."""
+    replay_mixing: str = "step"
+    """Guided off-policy only: ``step`` (the thesis) or ``sample`` (mix at sampling time)."""
+    report_gamma: float = 0.95
+    """Discount of the logged ``discounted_return`` (0.95: the thesis's RockSample metric)."""
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Overrides of the algorithm's defaults (e.g. ``{"n_steps": 512}``)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Options passed to ``gym.make(task, **env_kwargs)``."""
+    progress_interval: int = 5000
+    """Off-policy: environment steps between two rows of progress.csv."""
+    threads: int = 1
+    """torch threads (1: one core per run, and reproducible)."""
+    progress_bar: bool = False
+    """Show a progress bar while training."""
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    # ------------------------------------------------------------------ validation
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first bad field."""
+        from guided_rl.experiments.algorithms import ALGORITHMS
+        from guided_rl.experiments.tasks import check_task_id
+
+        check_task_id(self.task)
+        if self.algo not in ALGORITHMS:
+            raise ValueError(
+                f"unknown algorithm {self.algo!r}{_suggest(self.algo, ALGORITHMS)}; "
+                f"expected one of {sorted(ALGORITHMS)}"
+            )
+        if self.regime not in REGIMES:
+            raise ValueError(
+                f"unknown regime {self.regime!r}{_suggest(self.regime, REGIMES)}; "
+                f"expected one of {REGIMES}"
+            )
+        for name in ("steps", "n_envs", "threads", "progress_interval"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.history_length is not None and (
+            not isinstance(self.history_length, int) or self.history_length < 1
+        ):
+            raise ValueError(f"history_length must be an integer >= 1, got {self.history_length!r}")
+        from guided_rl.guidance.schedules import SCHEDULES
+
+        if self.schedule not in SCHEDULES or self.schedule == "constant":
+            shapes = sorted(set(SCHEDULES) - {"constant"})
+            raise ValueError(
+                f"unknown schedule {self.schedule!r}{_suggest(self.schedule, shapes)}; "
+                f"expected one of {shapes}"
+            )
+        if not (isinstance(self.schedule_end, (int, float)) and 0 < self.schedule_end <= 1):
+            raise ValueError(
+                f"schedule_end is a fraction of training in (0, 1], got {self.schedule_end!r}"
+            )
+        if self.replay_mixing not in REPLAY_MIXINGS:
+            raise ValueError(
+                f"unknown replay_mixing {self.replay_mixing!r}; expected one of {REPLAY_MIXINGS}"
+            )
+        if not 0 <= self.report_gamma <= 1:
+            raise ValueError(f"report_gamma must lie in [0, 1], got {self.report_gamma}")
+        for name in ("algo_kwargs", "env_kwargs"):
+            if not isinstance(getattr(self, name), dict):
+                raise ValueError(f"{name} must be a mapping, got {getattr(self, name)!r}")
+
+    # ------------------------------------------------------------------ (de)serialisation
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+        """Build from a mapping; an unknown key is an error naming it (config typos)."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in data if k not in names]
+        if unknown:
+            key = unknown[0]
+            raise ValueError(f"unknown config key {key!r}{_suggest(key, names)}")
+        missing = [n for n in ("task", "algo") if n not in data]
+        if missing:
+            raise ValueError(f"config lacks required key {missing[0]!r}")
+        return cls(**data)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainConfig":
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"config file {path} does not exist") from None
+        except json.JSONDecodeError as err:
+            raise ValueError(f"config file {path} is not valid JSON: {err}") from None
+        data.pop("_meta", None)
+        return cls.from_dict(data)
+
+    # ------------------------------------------------------------------ derived values
+    def total_iterations(self, n_steps: int) -> int:
+        """On-policy iterations SB3 will run: it stops once ``num_timesteps >= steps``."""
+        return math.ceil(self.steps / (n_steps * self.n_envs))

@@ -1,0 +1,146 @@
+"""The run folder's logs: ``episodes.csv`` and ``progress.csv`` (spec grl.md §6).
+
+Rows are flushed as they are written, so an interrupted run keeps every finished episode.
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+EPISODE_FIELDS = ("step", "return", "discounted_return", "length", "full_share", "p_full")
+PROGRESS_FIELDS = ("step", "iteration", "p_full", "full_share", "entropy", "last40_return",
+                   "last40_discounted_return")
+
+
+class _CsvLog:
+    def __init__(self, path: Path, fields: tuple[str, ...]):
+        self.path = path
+        self.fields = fields
+        self._file = open(path, "w", newline="")
+        self._writer = csv.writer(self._file)
+        self._writer.writerow(fields)
+        self._file.flush()
+
+    def write(self, row: dict) -> None:
+        self._writer.writerow([row[f] for f in self.fields])
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def policy_entropy(model, observations: np.ndarray) -> float:
+    """Mean entropy of the policy over ``observations`` (a Monte-Carlo estimate for SAC)."""
+    obs = th.as_tensor(observations, device=model.device)
+    with th.no_grad():
+        if hasattr(model, "actor") and hasattr(model.actor, "action_log_prob"):
+            # Squashed Gaussian (SAC): no closed form; -E[log pi(a|s)] with a ~ pi(.|s).
+            _, log_prob = model.actor.action_log_prob(obs)
+            return float(-log_prob.mean())
+        entropy = model.policy.get_distribution(obs).entropy()
+        if entropy.ndim > 1:
+            entropy = entropy.sum(dim=-1)
+        return float(entropy.mean())
+
+
+class RunLogger(BaseCallback):
+    """Write one row per training episode and one per iteration (or every few thousand steps).
+
+    Args:
+        run_dir: the run folder.
+        p_full: returns the current ``p_full`` (the guidance schedule's, or the regime's 1 / 0).
+        report_gamma: discount of ``discounted_return``.
+        progress_interval: off-policy only, steps between progress rows.
+    """
+
+    def __init__(self, run_dir: Path, p_full: Callable[[], float], report_gamma: float = 0.95,
+                 progress_interval: int = 5000):
+        super().__init__()
+        self.run_dir = Path(run_dir)
+        self._p_full = p_full
+        self.report_gamma = report_gamma
+        self.progress_interval = progress_interval
+        self.returns: list[float] = []
+        self.discounted_returns: list[float] = []
+
+    def _on_training_start(self) -> None:
+        n = self.training_env.num_envs
+        self._ret = np.zeros(n)
+        self._disc = np.zeros(n)
+        self._discount = np.ones(n)
+        self._len = np.zeros(n, dtype=int)
+        self._episodes = _CsvLog(self.run_dir / "episodes.csv", EPISODE_FIELDS)
+        self._progress = _CsvLog(self.run_dir / "progress.csv", PROGRESS_FIELDS)
+        self.on_policy = isinstance(self.model, OnPolicyAlgorithm)
+        self._next_progress = self.progress_interval
+
+    def _on_step(self) -> bool:
+        rewards = np.asarray(self.locals["rewards"], dtype=float)
+        dones = self.locals["dones"]
+        infos = self.locals["infos"]
+        self._ret += rewards
+        self._disc += self._discount * rewards
+        self._discount *= self.report_gamma
+        self._len += 1
+        for i in np.flatnonzero(dones):
+            episode = infos[i].get("grl_episode", {})
+            self._episodes.write({
+                "step": self.num_timesteps,
+                "return": float(self._ret[i]),
+                "discounted_return": float(self._disc[i]),
+                "length": int(self._len[i]),
+                "full_share": episode.get("full_share", float("nan")),
+                "p_full": self._p_full(),
+            })
+            self.returns.append(float(self._ret[i]))
+            self.discounted_returns.append(float(self._disc[i]))
+            self._ret[i] = self._disc[i] = 0.0
+            self._discount[i] = 1.0
+            self._len[i] = 0
+        if not self.on_policy and self.num_timesteps >= self._next_progress:
+            self._next_progress += self.progress_interval
+            buffer = self.model.replay_buffer
+            size = buffer.buffer_size if buffer.full else buffer.pos
+            recent = buffer.observations[max(0, size - 1000): size].reshape(-1, *buffer.obs_shape)
+            full_share = getattr(buffer, "full_share", self._p_full())
+            self._write_progress(recent, self.num_timesteps // self.progress_interval, full_share)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if not self.on_policy:
+            return
+        buffer = self.model.rollout_buffer
+        obs = buffer.observations.reshape(-1, *buffer.obs_shape)
+        iteration = self.num_timesteps // (self.model.n_steps * self.training_env.num_envs) - 1
+        flags_known = self.training_env.get_attr("include_flag")[0]
+        full_share = float((obs[:, 0] == 1.0).mean()) if flags_known else float("nan")
+        self._write_progress(obs, iteration, full_share)
+
+    def _write_progress(self, observations: np.ndarray, iteration: int, full_share: float) -> None:
+        entropy = policy_entropy(self.model, observations) if len(observations) else float("nan")
+        self.logger.record("rollout/policy_entropy", entropy)
+        self._progress.write({
+            "step": self.num_timesteps,
+            "iteration": iteration,
+            "p_full": self._p_full(),
+            "full_share": full_share,
+            "entropy": entropy,
+            "last40_return": last40(self.returns),
+            "last40_discounted_return": last40(self.discounted_returns),
+        })
+
+    def _on_training_end(self) -> None:
+        self._episodes.close()
+        self._progress.close()
+
+
+def last40(values: list[float]) -> float:
+    """Mean of the last 40 values (the thesis's table metric); NaN when there are none."""
+    return float(np.mean(values[-40:])) if values else float("nan")

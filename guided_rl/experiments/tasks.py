@@ -1,0 +1,58 @@
+"""What the experiments need to know about a task: batch size family and history defaults."""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+
+import gymnasium as gym
+
+import guided_rl  # noqa: F401  (registers the tasks)
+
+
+@dataclass(frozen=True)
+class TaskDefaults:
+    """Per-task defaults of the thesis (section 4.2, appendix A)."""
+
+    on_policy_batch: int
+    """Timesteps per batch of COPOS/TRPO (table A.1/A.4)."""
+    history_length: int = 5
+    include_flag: bool = True
+    include_prev_action: bool = True
+    metric: str = "return"
+    """What the thesis reports: ``return`` or ``discounted_return`` (RockSample)."""
+
+
+_ROCKSAMPLE = TaskDefaults(5000, metric="discounted_return")
+_LUNAR = TaskDefaults(5000)
+_MUJOCO = TaskDefaults(2000)
+_OTHER = TaskDefaults(2048)
+
+TASK_DEFAULTS: dict[str, TaskDefaults] = {
+    "guided_rl/RockSample-4-4-v0": _ROCKSAMPLE,
+    "guided_rl/RockSample-5-7-v0": _ROCKSAMPLE,
+    "guided_rl/RockSample-v0": _ROCKSAMPLE,
+    "guided_rl/LunarLander-POMDP-v0": _LUNAR,
+    # The thesis feeds Noisy-LunarLander a single view, no flag, no previous action (§4.1.1).
+    "guided_rl/Noisy-LunarLander-v0": TaskDefaults(
+        5000, history_length=1, include_flag=False, include_prev_action=False
+    ),
+    **{
+        f"guided_rl/{name}-POMDP-v0": _MUJOCO
+        for name in ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
+    },
+}
+
+
+def task_defaults(task: str) -> TaskDefaults:
+    """Defaults for ``task``; user-registered tasks get generic ones (batch 2048, 5 frames)."""
+    return TASK_DEFAULTS.get(task, _OTHER)
+
+
+def check_task_id(task: str) -> None:
+    """Raise ``ValueError`` naming ``task`` if Gymnasium does not know it."""
+    if not isinstance(task, str) or task not in gym.registry:
+        known = [t for t in gym.registry if t.startswith("guided_rl/")]
+        close = difflib.get_close_matches(str(task), list(gym.registry), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown task {task!r}{hint}; guided_rl tasks: {', '.join(sorted(known))}")
