@@ -1,0 +1,60 @@
+"""Shared tiny fixtures: toy tasks that follow the guided_rl contract without physics."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+
+import guided_rl  # noqa: F401  (registers the tasks)
+
+
+class ToyPOMDP(gym.Env):
+    """A 4-dim random walk; dims ``hidden`` are zeroed in the observation (the partial view).
+
+    The full view is ``[position, step/10, secret, 1]``; reward favours action 1 when the
+    secret is positive, so the hidden dim matters. ``discrete`` picks Discrete(3) or Box(2).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, discrete: bool = True, hidden=(2,), horizon: int = 12):
+        self.discrete = discrete
+        self.hidden = tuple(hidden)
+        self.horizon = horizon
+        self.observation_space = spaces.Box(-10.0, 10.0, (4,), np.float32)
+        self.action_space = spaces.Discrete(3) if discrete else spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def _views(self):
+        full = np.array([self.pos, self.t / 10.0, self.secret, 1.0], np.float32)
+        partial = full.copy()
+        partial[list(self.hidden)] = 0.0
+        return partial, full
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.pos = 0.0
+        self.t = 0
+        self.secret = float(self.np_random.choice([-1.0, 1.0]))
+        partial, full = self._views()
+        return partial, {"full_obs": full}
+
+    def step(self, action):
+        a = int(action) if self.discrete else float(np.clip(action, -1, 1)[0] > 0)
+        reward = float((a == 1) == (self.secret > 0))
+        self.pos += float(self.np_random.normal())
+        self.t += 1
+        partial, full = self._views()
+        truncated = self.t >= self.horizon
+        return partial, reward, False, truncated, {"full_obs": full}
+
+
+@pytest.fixture
+def toy_env():
+    return ToyPOMDP
+
+
+if "grl-test/Toy-v0" not in gym.registry:
+    gym.register("grl-test/Toy-v0", entry_point="tests.conftest:ToyPOMDP")
+    gym.register("grl-test/ToyBox-v0", entry_point="tests.conftest:ToyPOMDP", kwargs={"discrete": False})
