@@ -203,6 +203,17 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._emitted = new
         return self._histories[new].ravel().copy()
 
+    def split_frames(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Split an emitted observation into ``(flags, views, prev_actions)``, newest first.
+
+        Shapes ``(length,)``, ``(length, view size)``, ``(length, action size)``; flags are all 0
+        when the history has none.
+        """
+        frames = np.asarray(obs).reshape(self.length, self.frame_size)
+        flags = frames[:, 0] if self._flag_size else np.zeros(self.length, frames.dtype)
+        views = np.concatenate([frames[:, self._view_slices[0]], frames[:, self._view_slices[1]]], 1)
+        return flags, views, frames[:, self._action_slice]
+
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         view, info = self.env.reset(seed=seed, options=options)
