@@ -135,7 +135,9 @@ def test_spec_json_round_trip_rebuilds_the_task(task_id):
 
 
 def test_make_task_unknown_id_suggests_close_match():
-    with pytest.raises(ValueError, match=r"unknown task 'guided_rl/Hoper-POMDP-v0'; known tasks: ") as e:
+    with pytest.raises(
+        ValueError, match=r"unknown task 'guided_rl/Hoper-POMDP-v0'; known tasks: "
+    ) as e:
         make_task("guided_rl/Hoper-POMDP-v0")
     assert "did you mean 'guided_rl/Hopper-POMDP-v0'" in str(e.value)
     assert "guided_rl/RockSample-4-4-v0" in str(e.value)
@@ -148,7 +150,9 @@ def test_make_task_unknown_id_suggests_close_match():
 # --------------------------------------------------------------------------- RockSample
 
 
-@pytest.mark.parametrize("task_id, n, k", [("guided_rl/RockSample-4-4-v0", 4, 4), ("guided_rl/RockSample-5-7-v0", 5, 7)])
+@pytest.mark.parametrize(
+    "task_id, n, k", [("guided_rl/RockSample-4-4-v0", 4, 4), ("guided_rl/RockSample-5-7-v0", 5, 7)]
+)
 def test_rocksample_sizes_and_layout(task_id, n, k):
     env = gym.make(task_id)
     rs = env.unwrapped
@@ -167,7 +171,9 @@ def test_rocksample_sizes_and_layout(task_id, n, k):
         assert rs.rock_positions == ((1, 0), (2, 1), (1, 2), (2, 2), (4, 2), (0, 3), (3, 4))
 
 
-@pytest.mark.parametrize("task_id, n", [("guided_rl/RockSample-4-4-v0", 4), ("guided_rl/RockSample-5-7-v0", 5)])
+@pytest.mark.parametrize(
+    "task_id, n", [("guided_rl/RockSample-4-4-v0", 4), ("guided_rl/RockSample-5-7-v0", 5)]
+)
 def test_rocksample_east_at_once_scores_thesis_figure(task_id, n):
     env = gym.make(task_id)
     env.reset(seed=0)
@@ -225,9 +231,21 @@ def test_rocksample_bump_ends_with_penalty(moves, bump):
         _, r, te, _, _ = env.step(a)
         assert r == 0.0 and not te
     before = env.unwrapped.position
-    _, r, te, tr, info = env.step(bump)
+    _, r, te, tr, _info = env.step(bump)
     assert r == -100.0 and te and not tr
     assert env.unwrapped.position == before  # position unchanged
+
+
+def test_rocksample_moves():
+    env = gym.make("guided_rl/RockSample-4-4-v0")
+    env.reset(seed=0)
+    path = [(NORTH, (0, 3)), (EAST, (1, 3)), (SOUTH, (1, 2)), (WEST, (0, 2)), (5, (0, 2))]
+    for a, cell in path:
+        _, r, te, _, info = env.step(a)
+        assert r == 0.0 and not te and env.unwrapped.position == cell
+        x = np.flatnonzero(info["full_obs"][4:8])
+        y = np.flatnonzero(info["full_obs"][8:12])
+        assert (x.tolist(), y.tolist()) == ([cell[0]], [cell[1]])
 
 
 def test_rocksample_sample_empty_cell_ends_with_penalty():
@@ -305,7 +323,9 @@ def test_rocksample_truncates_at_100_steps():
 def test_rocksample_general_id_kwargs():
     env = gym.make("guided_rl/RockSample-v0", n=5, k=7, distance="manhattan")
     assert env.unwrapped.rock_positions[0] == (1, 0) and env.unwrapped.distance == "manhattan"
-    env = gym.make("guided_rl/RockSample-v0", n=3, k=2, rock_positions=[(0, 0), (2, 2)], start=(1, 1))
+    env = gym.make(
+        "guided_rl/RockSample-v0", n=3, k=2, rock_positions=[(0, 0), (2, 2)], start=(1, 1)
+    )
     obs, _ = env.reset(seed=0)
     assert obs.shape == (2 + 6 + 1,) and env.action_space.n == 7
     generated = RockSampleEnv(6, 5)  # no classic layout: a fixed generated one
@@ -324,14 +344,23 @@ def test_rocksample_ansi_render():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(n=4, k=2, rock_positions=[(0, 0), (4, 1)]), r"rock 1 \(4, 1\) lies outside the 4x4 grid"),
-        (dict(n=4, k=2, rock_positions=[(1, 1), (1, 1)]), r"distinct; \(1, 1\) appears more than once"),
-        (dict(n=4, k=3, rock_positions=[(1, 1), (2, 2)]), r"has 2 rocks, but k=3"),
-        (dict(n=4, k=4, start=(0, -1)), r"start \(0, -1\) lies outside the 4x4 grid"),
-        (dict(n=4, k=1, rock_positions=[(1, 1.5)]), r"rock 0 must be an \(x, y\) pair of ints"),
-        (dict(n=0, k=1), r"n must be an int >= 1"),
-        (dict(n=2, k=5), r"k=5 rocks do not fit on a 2x2 grid"),
-        (dict(n=4, k=4, distance="chebyshev"), r"distance must be 'euclidean' or 'manhattan'"),
+        (
+            {"n": 4, "k": 2, "rock_positions": [(0, 0), (4, 1)]},
+            r"rock 1 \(4, 1\) lies outside the 4x4 grid",
+        ),
+        (
+            {"n": 4, "k": 2, "rock_positions": [(1, 1), (1, 1)]},
+            r"distinct; \(1, 1\) appears more than once",
+        ),
+        ({"n": 4, "k": 3, "rock_positions": [(1, 1), (2, 2)]}, r"has 2 rocks, but k=3"),
+        ({"n": 4, "k": 4, "start": (0, -1)}, r"start \(0, -1\) lies outside the 4x4 grid"),
+        (
+            {"n": 4, "k": 1, "rock_positions": [(1, 1.5)]},
+            r"rock 0 must be an \(x, y\) pair of ints",
+        ),
+        ({"n": 0, "k": 1}, r"n must be an int >= 1"),
+        ({"n": 2, "k": 5}, r"k=5 rocks do not fit on a 2x2 grid"),
+        ({"n": 4, "k": 4, "distance": "chebyshev"}, r"distance must be 'euclidean' or 'manhattan'"),
     ],
 )
 def test_rocksample_bad_layout_raises(kwargs, message):
@@ -421,7 +450,9 @@ def test_lunar_pomdp_rgb_render_draws_band():
     plain = env.unwrapped.base.render()
     assert frame.shape == plain.shape == (400, 600, 3) and frame.dtype == np.uint8
     top, bottom = 100, 200  # world y in (H/2, 3H/4) -> rows 100..200 from the top
-    assert np.array_equal(frame[:top], plain[:top]) and np.array_equal(frame[bottom:], plain[bottom:])
+    assert np.array_equal(frame[:top], plain[:top]) and np.array_equal(
+        frame[bottom:], plain[bottom:]
+    )
     expected = ((plain[top:bottom].astype(np.uint16) + 128) // 2).astype(np.uint8)
     assert np.array_equal(frame[top:bottom], expected)
 
@@ -429,9 +460,9 @@ def test_lunar_pomdp_rgb_render_draws_band():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(blind_band=(0.8, 0.3)), "low < high"),
-        (dict(blind_band=0.5), "two fractions"),
-        (dict(blind_fill="blur"), "blind_fill must be 'zeros' or 'hold'"),
+        ({"blind_band": (0.8, 0.3)}, "low < high"),
+        ({"blind_band": 0.5}, "two fractions"),
+        ({"blind_fill": "blur"}, "blind_fill must be 'zeros' or 'hold'"),
     ],
 )
 def test_lunar_pomdp_bad_options(kwargs, message):

@@ -79,7 +79,10 @@ def test_masked_custom_fill_widens_only_if_needed_and_inner_space_untouched():
 @pytest.mark.parametrize(
     "hidden, message",
     [
-        ([4], r"hidden index 4 is out of range for an observation of size 4 \(valid indices: 0\.\.3\)"),
+        (
+            [4],
+            r"hidden index 4 is out of range for an observation of size 4 \(valid indices: 0\.\.3\)",
+        ),
         ([(2, 7)], r"hidden index 7 is out of range for an observation of size 4"),
         ([-1], r"hidden index -1 is negative"),
         ([], r"empty mask"),
@@ -100,7 +103,9 @@ def test_masked_rejects_non_box_space():
 
 
 @settings(max_examples=50, deadline=None)
-@given(st.lists(st.integers(min_value=-3, max_value=12), min_size=1, max_size=6), st.integers(1, 10))
+@given(
+    st.lists(st.integers(min_value=-3, max_value=12), min_size=1, max_size=6), st.integers(1, 10)
+)
 def test_parse_hidden_property(indices, size):
     if all(0 <= i < size for i in indices):
         assert parse_hidden(indices, size) == tuple(sorted(set(indices)))
@@ -135,7 +140,9 @@ def test_function_view_and_base_trajectory():
     for obs, full, bobs, *_ in rows:
         assert np.array_equal(full, bobs)
         assert np.array_equal(obs, _drop_velocities(full))
-    check_env(FunctionObservation(gym.make("CartPole-v1"), _drop_velocities), skip_render_check=True)
+    check_env(
+        FunctionObservation(gym.make("CartPole-v1"), _drop_velocities), skip_render_check=True
+    )
 
 
 @pytest.mark.parametrize(
@@ -196,7 +203,7 @@ def test_noisy_unseeded_reset_continues_the_stream():
     env = NoisyObservation(gym.make("Pendulum-v1"), sigma=0.1)
     o1, i1 = env.reset(seed=3)
     o2, i2 = env.reset()
-    o3, i3 = env.reset(seed=3)
+    o3, _i3 = env.reset(seed=3)
     assert np.array_equal(o1, o3)
     assert not np.allclose(o2 - i2["full_obs"], o1 - i1["full_obs"])
 

@@ -15,9 +15,16 @@ from typing import Any
 
 import gymnasium as gym
 
-__all__ = ["TASK_IDS", "register_envs", "make_task"]
+__all__ = ["TASK_IDS", "make_task", "register_envs"]
 
-_MUJOCO_TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
+_MUJOCO_TASKS = (
+    "HalfCheetah",
+    "Hopper",
+    "InvertedDoublePendulum",
+    "Reacher",
+    "Swimmer",
+    "Walker2d",
+)
 
 TASK_IDS: tuple[str, ...] = (
     "guided_rl/RockSample-4-4-v0",
@@ -35,32 +42,35 @@ _MUJOCO_MAX_STEPS = {task: 50 if task == "Reacher" else 1000 for task in _MUJOCO
 
 def _registrations() -> dict[str, dict[str, Any]]:
     regs: dict[str, dict[str, Any]] = {
-        "guided_rl/RockSample-4-4-v0": dict(
-            entry_point="guided_rl.envs.rocksample:RockSampleEnv",
-            max_episode_steps=100,
-            kwargs={"n": 4, "k": 4},
-        ),
-        "guided_rl/RockSample-5-7-v0": dict(
-            entry_point="guided_rl.envs.rocksample:RockSampleEnv",
-            max_episode_steps=100,
-            kwargs={"n": 5, "k": 7},
-        ),
-        "guided_rl/RockSample-v0": dict(
-            entry_point="guided_rl.envs.rocksample:RockSampleEnv", max_episode_steps=100
-        ),
-        "guided_rl/LunarLander-POMDP-v0": dict(
-            entry_point="guided_rl.envs.lunar_lander:LunarLanderPOMDP", max_episode_steps=1000
-        ),
-        "guided_rl/Noisy-LunarLander-v0": dict(
-            entry_point="guided_rl.envs.lunar_lander:NoisyLunarLander", max_episode_steps=1000
-        ),
+        "guided_rl/RockSample-4-4-v0": {
+            "entry_point": "guided_rl.envs.rocksample:RockSampleEnv",
+            "max_episode_steps": 100,
+            "kwargs": {"n": 4, "k": 4},
+        },
+        "guided_rl/RockSample-5-7-v0": {
+            "entry_point": "guided_rl.envs.rocksample:RockSampleEnv",
+            "max_episode_steps": 100,
+            "kwargs": {"n": 5, "k": 7},
+        },
+        "guided_rl/RockSample-v0": {
+            "entry_point": "guided_rl.envs.rocksample:RockSampleEnv",
+            "max_episode_steps": 100,
+        },
+        "guided_rl/LunarLander-POMDP-v0": {
+            "entry_point": "guided_rl.envs.lunar_lander:LunarLanderPOMDP",
+            "max_episode_steps": 1000,
+        },
+        "guided_rl/Noisy-LunarLander-v0": {
+            "entry_point": "guided_rl.envs.lunar_lander:NoisyLunarLander",
+            "max_episode_steps": 1000,
+        },
     }
     for task in _MUJOCO_TASKS:
-        regs[f"guided_rl/{task}-POMDP-v0"] = dict(
-            entry_point="guided_rl.envs.mujoco:make_mujoco_task",
-            max_episode_steps=_MUJOCO_MAX_STEPS[task],
-            kwargs={"task": task},
-        )
+        regs[f"guided_rl/{task}-POMDP-v0"] = {
+            "entry_point": "guided_rl.envs.mujoco:make_mujoco_task",
+            "max_episode_steps": _MUJOCO_MAX_STEPS[task],
+            "kwargs": {"task": task},
+        }
     return regs
 
 
@@ -83,9 +93,7 @@ def make_task(task_id: str, **kwargs: Any) -> gym.Env:
     if task_id not in gym.registry:
         close = difflib.get_close_matches(task_id, TASK_IDS, n=1, cutoff=0.6)
         if not close:  # also try ids typed without the namespace
-            close = difflib.get_close_matches(
-                f"guided_rl/{task_id}", TASK_IDS, n=1, cutoff=0.6
-            )
+            close = difflib.get_close_matches(f"guided_rl/{task_id}", TASK_IDS, n=1, cutoff=0.6)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         raise ValueError(f"unknown task '{task_id}'; known tasks: {', '.join(TASK_IDS)}{hint}")
     return gym.make(task_id, **kwargs)

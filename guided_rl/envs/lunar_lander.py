@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -38,7 +38,7 @@ class _LunarLanderTask(gym.Env):
     so the time limit is applied once, as for ``LunarLander-v3``.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": FPS}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": FPS}
     hidden_indices: tuple[int, ...] | None = None
 
     def __init__(self, render_mode: str | None = None, continuous: bool = True, **kwargs: Any):
@@ -128,7 +128,9 @@ class LunarLanderPOMDP(_LunarLanderTask):
         try:
             low_frac, high_frac = (float(v) for v in blind_band)
         except (TypeError, ValueError):
-            raise ValueError(f"blind_band must be two fractions of H (low, high), got {blind_band!r}") from None
+            raise ValueError(
+                f"blind_band must be two fractions of H (low, high), got {blind_band!r}"
+            ) from None
         if not (math.isfinite(low_frac) and math.isfinite(high_frac) and low_frac < high_frac):
             raise ValueError(f"blind_band must be finite with low < high, got {blind_band!r}")
         if blind_fill not in ("zeros", "hold"):
@@ -185,8 +187,8 @@ class LunarLanderPOMDP(_LunarLanderTask):
         frame = super().render()
         if self.render_mode == "rgb_array" and frame is not None:
             # Frame row 0 is the top of the screen; world height f * H is pixel row (1 - f) * VH.
-            top = int(round(VIEWPORT_H * (1.0 - self.blind_band[1])))
-            bottom = int(round(VIEWPORT_H * (1.0 - self.blind_band[0])))
+            top = round(VIEWPORT_H * (1.0 - self.blind_band[1]))
+            bottom = round(VIEWPORT_H * (1.0 - self.blind_band[0]))
             top, bottom = max(0, top), min(frame.shape[0], bottom)
             if top < bottom:
                 band = frame[top:bottom].astype(np.uint16)

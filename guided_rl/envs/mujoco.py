@@ -26,7 +26,7 @@ from gymnasium.envs.registration import load_env_creator
 
 from guided_rl.wrappers.partial import MaskedObservation
 
-__all__ = ["MUJOCO_MASKS", "MUJOCO_TASKS", "mujoco_hidden_indices", "make_mujoco_task"]
+__all__ = ["MUJOCO_MASKS", "MUJOCO_TASKS", "make_mujoco_task", "mujoco_hidden_indices"]
 
 #: Hidden dims (inclusive ranges, 0-indexed) per task and Gymnasium version (spec section 4).
 #: v5 drops dims for IDP (11 -> 9) and Reacher (11 -> 10), so their masks differ.
@@ -67,7 +67,9 @@ def mujoco_hidden_indices(task: str, version: str = "v5") -> tuple[int, ...]:
     return tuple(range(start, stop + 1))
 
 
-def make_mujoco_task(task: str, version: str = "v5", fill: float = 0.0, **kwargs: Any) -> MaskedObservation:
+def make_mujoco_task(
+    task: str, version: str = "v5", fill: float = 0.0, **kwargs: Any
+) -> MaskedObservation:
     """Build the masked MuJoCo task ``task`` on ``<task>-<version>``.
 
     Args:

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-__all__ = ["RockSampleEnv", "CLASSIC_LAYOUTS", "NORTH", "EAST", "SOUTH", "WEST", "SAMPLE"]
+__all__ = ["CLASSIC_LAYOUTS", "EAST", "NORTH", "SAMPLE", "SOUTH", "WEST", "RockSampleEnv"]
 
 NORTH, EAST, SOUTH, WEST, SAMPLE = 0, 1, 2, 3, 4
 """Action indices; ``5 + i`` checks rock ``i``."""
@@ -109,7 +109,7 @@ class RockSampleEnv(gym.Env):
     - v0: initial version (classic layouts, gym-pomdp semantics, 100-step truncation).
     """
 
-    metadata = {"render_modes": ["human", "ansi"], "render_fps": 4}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "ansi"], "render_fps": 4}
 
     def __init__(
         self,
@@ -186,7 +186,9 @@ class RockSampleEnv(gym.Env):
     @staticmethod
     def check_accuracy_for(d: float | np.ndarray) -> float | np.ndarray:
         """Probability ``(1 + 2^(-d/20)) / 2`` that a check at distance ``d`` reads correctly."""
-        return (1.0 + np.power(2.0, -np.asarray(d, dtype=np.float64) / _HALF_EFFICIENCY_DISTANCE)) / 2.0
+        return (
+            1.0 + np.power(2.0, -np.asarray(d, dtype=np.float64) / _HALF_EFFICIENCY_DISTANCE)
+        ) / 2.0
 
     def check_accuracy(self, rock: int, position: tuple[int, int] | None = None) -> float:
         """Probability that checking ``rock`` from ``position`` (default: the rover's) is right."""
@@ -292,7 +294,9 @@ class RockSampleEnv(gym.Env):
         Returns the string for ``render_mode="ansi"``, prints it for ``"human"``.
         """
         if self.render_mode is None:
-            gym.logger.warn("render() called without a render_mode; pass render_mode='ansi' or 'human'")
+            gym.logger.warn(
+                "render() called without a render_mode; pass render_mode='ansi' or 'human'"
+            )
             return None
         symbol = {_GOOD: "G", _BAD: "B", _SAMPLED: "s"}
         rows = []

@@ -33,12 +33,12 @@ import numpy as np
 from gymnasium import spaces
 
 __all__ = [
-    "PartialObservation",
-    "MaskedObservation",
     "FunctionObservation",
+    "MaskedObservation",
     "NoisyObservation",
-    "parse_hidden",
+    "PartialObservation",
     "noise_generator",
+    "parse_hidden",
 ]
 
 # Spawn key that separates a task's noise stream from the base env's own stream. Gymnasium seeds
@@ -57,7 +57,9 @@ def noise_generator(seed: int | None) -> np.random.Generator:
     Args:
         seed: the seed passed to ``reset``; ``None`` draws fresh OS entropy.
     """
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=_NOISE_SPAWN_KEY)))
+    return np.random.Generator(
+        np.random.PCG64(np.random.SeedSequence(seed, spawn_key=_NOISE_SPAWN_KEY))
+    )
 
 
 def _require_1d_box(space: gym.Space, who: str) -> spaces.Box:
@@ -96,7 +98,9 @@ def parse_hidden(hidden: int | Iterable[int | tuple[int, int]], size: int) -> tu
         elif isinstance(item, (tuple, list)) and len(item) == 2 and all(_is_int(v) for v in item):
             start, stop = int(item[0]), int(item[1])
             if start > stop:
-                raise ValueError(f"hidden range {tuple(item)} has start > stop (ranges are inclusive)")
+                raise ValueError(
+                    f"hidden range {tuple(item)} has start > stop (ranges are inclusive)"
+                )
         else:
             raise ValueError(
                 f"hidden index {item!r} is not an int or an inclusive (start, stop) pair of ints"
@@ -281,7 +285,9 @@ class NoisyObservation(PartialObservation):
         gym.ObservationWrapper.__init__(self, env)
         box = env.observation_space
         if not isinstance(box, spaces.Box) or not np.issubdtype(box.dtype, np.floating):
-            raise ValueError(f"NoisyObservation needs a floating-point Box observation space, got {box}")
+            raise ValueError(
+                f"NoisyObservation needs a floating-point Box observation space, got {box}"
+            )
         sig = np.asarray(sigma, dtype=np.float64)
         if not np.all(np.isfinite(sig)) or np.any(sig < 0):
             raise ValueError(f"sigma must be finite and >= 0 (a standard deviation), got {sigma!r}")
