@@ -1,0 +1,10 @@
+"""COPOS: COmpatible POlicy Search (spec ``shared/specs/copos.md``).
+
+``COPOS`` is an sb3-contrib ``TRPO`` subclass with the COPOS step; ``CompatiblePolicy`` (alias
+``MlpPolicy``) is its softmax / natural-parameter Gaussian actor with a separate critic.
+"""
+
+from guided_rl.algos.copos.copos import COPOS, MODES
+from guided_rl.algos.copos.policies import CompatiblePolicy, MlpPolicy
+
+__all__ = ["COPOS", "CompatiblePolicy", "MlpPolicy", "MODES"]
