@@ -6,6 +6,7 @@ import json
 import platform
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -87,7 +88,10 @@ def build(config: TrainConfig):
         kwargs["replay_buffer_kwargs"] = {
             **kwargs.get("replay_buffer_kwargs", {}), "mixing": config.replay_mixing
         }
-    model = cls("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **kwargs)
+    with warnings.catch_warnings():
+        # The thesis's batch 5000 is no multiple of its critic minibatch 64: that is intended.
+        warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
+        model = cls("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **kwargs)
 
     guidance = None
     if guided:
