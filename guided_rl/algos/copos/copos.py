@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, TypeVar
 
@@ -36,7 +37,7 @@ from guided_rl.algos.copos.dual import (
 from guided_rl.algos.copos.policies import CompatiblePolicy
 from guided_rl.algos.copos.search import EtaSearchResult, conjugate_gradient, eta_search
 
-__all__ = ["COPOS", "MODES"]
+__all__ = ["COPOS", "MODES", "make_fvp"]
 
 SelfCOPOS = TypeVar("SelfCOPOS", bound="COPOS")
 
@@ -57,8 +58,30 @@ class _Batch:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _no_partial_batch_warning(message: str) -> bool:
-    return "mini-batch size" in message
+def _flat_grad(out: th.Tensor, params: list[th.nn.Parameter], **kwargs: Any) -> th.Tensor:
+    """Flat gradient with zeros for unused parameters (keeps the [β, θ] layout)."""
+    grads = th.autograd.grad(out, params, allow_unused=True, **kwargs)
+    return th.cat([
+        (g if g is not None else th.zeros_like(p)).reshape(-1) for g, p in zip(grads, params, strict=True)
+    ])
+
+
+def make_fvp(
+    policy: CompatiblePolicy, x: th.Tensor, old: tuple[th.Tensor, ...], damping: float
+) -> Callable[..., th.Tensor]:
+    """Fisher-vector product of spec §3 step 6: ``FVP(v) = ∇[(∇KL̄)·v] + λ v`` with
+    ``KL̄ = mean KL(π_old‖π)`` over the (preprocessed) states ``x`` and π_old's distribution
+    parameters ``old`` (summed over action dimensions); ``fvp(v, damping=False)`` omits λv."""
+    params = policy.policy_params()
+    kl = policy.kl_from(old, policy.dist_params_from(x)).mean()
+    grad_kl = _flat_grad(kl, params, create_graph=True)
+    damping_value = damping
+
+    def fvp(v: th.Tensor, damping: bool = True) -> th.Tensor:
+        hv = _flat_grad((grad_kl * v).sum(), params, retain_graph=True)
+        return hv + damping_value * v if damping else hv
+
+    return fvp
 
 
 class COPOS(TRPO):
@@ -275,37 +298,25 @@ class COPOS(TRPO):
         )
 
     # ------------------------------------------------------------------ pieces of the step
-    def _flat_grad(self, out: th.Tensor, params: list[th.nn.Parameter], **kwargs: Any) -> th.Tensor:
-        grads = th.autograd.grad(out, params, allow_unused=True, **kwargs)
-        return th.cat([
-            (g if g is not None else th.zeros_like(p)).reshape(-1) for g, p in zip(grads, params, strict=True)
-        ])
-
     def _subsample(self, dist_params: tuple[th.Tensor, ...]) -> tuple[th.Tensor, ...]:
         k = self.fisher_subsample
         if self.discrete:
             return (dist_params[0][::k],)
         return dist_params[0][::k], dist_params[1]
 
-    def _natural_gradient(self, batch: _Batch) -> tuple[th.Tensor, th.Tensor, Any]:
+    def _natural_gradient(self, batch: _Batch) -> tuple[th.Tensor, Any]:
         """Spec §3 steps 5-7: g = ∇L at θ_old (full batch), the FVP on every k-th sample and
-        w = CG(F + λI, g). Returns (w, g, fvp)."""
+        w = CG(F + λI, g). Returns (g, fvp)."""
         policy = self.policy
         params = policy.policy_params()
         # §3 step 5: L = mean exp(log π − log π_old) Â with log π_old recomputed by π_old
         dist_params = policy.dist_params_from(batch.x)
         ratio = th.exp(policy.log_prob_from(dist_params, batch.actions) - batch.logp_old)
-        g = self._flat_grad((ratio * batch.adv).mean(), params)
-        # §3 step 6: FVP(v) = ∇[(∇KL̄)·v] + λv, KL̄ = mean KL(π_old‖π) over every k-th sample
-        xs = batch.x[:: self.fisher_subsample]
-        kl_sub = policy.kl_from(self._subsample(batch.old), policy.dist_params_from(xs)).mean()
-        grad_kl = self._flat_grad(kl_sub, params, create_graph=True)
-
-        def fvp(v: th.Tensor, damping: bool = True) -> th.Tensor:
-            hv = self._flat_grad((grad_kl * v).sum(), params, retain_graph=True)
-            return hv + self.cg_damping * v if damping else hv
-
-        return g.detach(), grad_kl, fvp
+        g = _flat_grad((ratio * batch.adv).mean(), params)
+        # §3 step 6: FVP on every k-th sample
+        k = self.fisher_subsample
+        fvp = make_fvp(policy, batch.x[::k], self._subsample(batch.old), self.cg_damping)
+        return g.detach(), fvp
 
     def _dual_inputs(self, batch: _Batch, w: th.Tensor) -> DiscreteDualInputs | GaussianDualInputs:
         """Spec §3 step 9 / §4.2-4.3: the dual inputs on the full batch at the old parameters."""
@@ -433,7 +444,7 @@ class COPOS(TRPO):
         beta = self.resolved_entropy_bound
 
         # §3 steps 5-7
-        g, _, fvp = self._natural_gradient(batch)
+        g, fvp = self._natural_gradient(batch)
         eta = omega = float("nan")
         dual_success = float("nan")
         search_accepted = 0.0

@@ -33,6 +33,7 @@ __all__ = [
     "discrete_dual",
     "discrete_pi_star",
     "gaussian_dual",
+    "gaussian_log_partition",
     "gaussian_pi_star",
     "gaussian_candidate_valid",
     "solve_dual",
@@ -166,6 +167,27 @@ def gaussian_pi_star(eta: float, omega: float, inp: GaussianDualInputs) -> tuple
     return h / lam, lam / (eta + omega)
 
 
+def gaussian_log_partition(
+    eta: float, omega: float, inp: GaussianDualInputs, stable: bool = True
+) -> np.ndarray:
+    """Per-state ``(η+ω) log ∫ π_old^{η/(η+ω)} exp(Q̃_w/(η+ω)) da`` in closed form (§4.3), (N,).
+
+    ``stable=True`` uses ``½(2ηpmu + u² − ηp w_p m²)/Λ`` for the quadratic term (algebraically
+    equal to ``½(h²/Λ − ηpm²)``, which cancels catastrophically for large η)."""
+    c = eta + omega
+    lam = eta * inp.p + inp.w_p  # Λ ("Haa")
+    if stable:
+        quad = 0.5 * (2.0 * eta * inp.p * inp.m * inp.u + inp.u**2 - eta * inp.p * inp.w_p * inp.m**2) / lam
+    else:
+        h = eta * inp.p * inp.m + inp.u  # h_s ("ha")
+        quad = 0.5 * (h**2 / lam - eta * inp.p * inp.m**2)
+    const = (
+        -0.5 * eta * float(np.sum(np.log(2.0 * np.pi / inp.p)))  # normaliser of π_old^η
+        + 0.5 * c * float(np.sum(np.log(2.0 * np.pi * c / lam)))  # after completing the square
+    )
+    return const + np.sum(quad, axis=1)
+
+
 def gaussian_dual(
     eta: float,
     omega: float,
@@ -174,26 +196,12 @@ def gaussian_dual(
     beta: float,
     stable: bool = True,
 ) -> tuple[float, np.ndarray]:
-    """G(η,ω) and its analytic gradient for the Gaussian policy (§4.3, §4.1 identities).
-
-    ``stable=True`` uses ``½(2ηpmu + u² − ηp w_p m²)/Λ`` for the quadratic term (algebraically
-    equal to ``½(h²/Λ − ηpm²)``, which cancels catastrophically for large η)."""
+    """G(η,ω) and its analytic gradient for the Gaussian policy (§4.3, §4.1 identities)."""
     c = eta + omega
     lam = eta * inp.p + inp.w_p
-    h = eta * inp.p * inp.m + inp.u
-    if stable:
-        quad = 0.5 * (2.0 * eta * inp.p * inp.m * inp.u + inp.u**2 - eta * inp.p * inp.w_p * inp.m**2) / lam
-    else:
-        quad = 0.5 * (h**2 / lam - eta * inp.p * inp.m**2)
-    g = (
-        eta * eps
-        - omega * (inp.H_old - beta)
-        - 0.5 * eta * float(np.sum(np.log(2.0 * np.pi / inp.p)))  # normaliser of π_old^η
-        + 0.5 * c * float(np.sum(np.log(2.0 * np.pi * c / lam)))  # after completing the square
-        + float(np.mean(np.sum(quad, axis=1)))
-    )
+    g = eta * eps - omega * (inp.H_old - beta) + float(np.mean(gaussian_log_partition(eta, omega, inp, stable)))
     # Gradient by the §4.1 identities
-    mean_star, prec_star = h / lam, lam / c
+    mean_star, prec_star = gaussian_pi_star(eta, omega, inp)
     ratio = inp.p / prec_star  # σ*² / σ_old²
     kl = 0.5 * (ratio + inp.p * (mean_star - inp.m) ** 2 - 1.0 - np.log(ratio))
     kl_mean = float(np.mean(np.sum(kl, axis=1)))  # E_s KL(π*‖π_old)
