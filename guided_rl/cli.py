@@ -49,8 +49,8 @@ def _add_train(sub) -> None:
                    help="override an algorithm hyperparameter, e.g. --set n_steps=512")
     p.add_argument("--env-set", action="append", metavar="KEY=VALUE", dest="env_kwargs",
                    help="pass an option to the task, e.g. --env-set version=v4")
-    p.add_argument("--progress", action="store_true", dest="progress_bar",
-                   help="show a progress bar")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, dest="progress_bar",
+                   help="show a progress bar (default: when the terminal is interactive)")
     p.add_argument("--out", required=True, help="run folder to create")
 
 
@@ -65,8 +65,10 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         value = getattr(args, name)
         if value is not None:
             data[name] = value
-    if args.progress_bar:
-        data["progress_bar"] = True
+    if args.progress_bar is not None:
+        data["progress_bar"] = args.progress_bar
+    elif "progress_bar" not in data:
+        data["progress_bar"] = sys.stderr.isatty()
     data.setdefault("algo_kwargs", {}).update(_parse_assignments(args.algo_kwargs, "--set"))
     data.setdefault("env_kwargs", {}).update(_parse_assignments(args.env_kwargs, "--env-set"))
     for required in ("task", "algo"):

@@ -14,6 +14,8 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
+from guided_rl.guidance.callback import partial_count
+
 EPISODE_FIELDS = ("step", "return", "discounted_return", "length", "full_share", "p_full")
 PROGRESS_FIELDS = ("step", "iteration", "p_full", "full_share", "entropy", "last40_return",
                    "last40_discounted_return")
@@ -119,8 +121,11 @@ class RunLogger(BaseCallback):
         buffer = self.model.rollout_buffer
         obs = buffer.observations.reshape(-1, *buffer.obs_shape)
         iteration = self.num_timesteps // (self.model.n_steps * self.training_env.num_envs) - 1
-        flags_known = self.training_env.get_attr("include_flag")[0]
-        full_share = float((obs[:, 0] == 1.0).mean()) if flags_known else float("nan")
+        if self.training_env.get_attr("include_flag")[0]:
+            full_share = float((obs[:, 0] == 1.0).mean())  # measured on the samples themselves
+        else:
+            n_steps = self.model.n_steps
+            full_share = 1.0 - partial_count(n_steps, self._p_full()) / n_steps
         self._write_progress(obs, iteration, full_share)
 
     def _write_progress(self, observations: np.ndarray, iteration: int, full_share: float) -> None:
