@@ -1,0 +1,171 @@
+"""Per-task figures in the thesis's layout (figures 4.4-4.10).
+
+Top row: learning curve (mean return of the last 40 training episodes, discounted for
+RockSample) against environment steps; bottom row: mean policy entropy from ``progress.csv``.
+Left column: full observations; right column: partial (or noisy) observations, where guided
+runs go too. One line per algorithm: the mean over seeds, shaded with the bootstrapped 95%
+confidence interval of that mean. Each seed's curve is linearly interpolated onto a common grid
+of steps and is missing (not extrapolated) outside the steps it logged, so an unfinished run
+contributes as far as it got.
+
+Figures are drawn with matplotlib's object API on an Agg canvas (no pyplot, no global backend
+switch), so that importing this module never changes a user's matplotlib state.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from guided_rl.analysis.runs import RunSet
+from guided_rl.analysis.stats import N_BOOT, bootstrap_curve
+
+__all__ = ["GRID_POINTS", "figure_slug", "plot_task", "plot_tasks", "task_curves"]
+
+GRID_POINTS = 200
+"""Points of the common step grid per task."""
+
+# Fixed colours, so that an algorithm looks the same in every figure and every report.
+_COLOURS = {
+    "COPOS": "tab:blue",
+    "COPOS-guided": "tab:red",
+    "PPO": "tab:green",
+    "SAC": "tab:purple",
+    "SAC-guided": "tab:orange",
+    "TRPO": "tab:brown",
+}
+_SPARE = ("tab:pink", "tab:gray", "tab:olive", "tab:cyan", "black")
+
+
+def figure_slug(task: str) -> str:
+    """File-name stem of a task's figure: ``RockSample(4,4)`` -> ``RockSample-4-4``.
+
+    Parentheses, commas and slashes would break Markdown links and some file systems.
+    """
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", task).strip("-") or "task"
+
+
+def _colour(algorithm: str, spare: dict[str, str]) -> str:
+    if algorithm in _COLOURS:
+        return _COLOURS[algorithm]
+    if algorithm not in spare:
+        spare[algorithm] = _SPARE[len(spare) % len(_SPARE)]
+    return spare[algorithm]
+
+
+def _interpolate(step: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    keep = np.isfinite(step) & np.isfinite(value)
+    step, value = step[keep], value[keep]
+    out = np.full(grid.shape, np.nan)
+    if step.size == 0:
+        return out
+    order = np.argsort(step, kind="stable")
+    step, value = step[order], value[order]
+    inside = (grid >= step[0]) & (grid <= step[-1])
+    out[inside] = np.interp(grid[inside], step, value)
+    return out
+
+
+def task_curves(runset: RunSet, task: str, grid: np.ndarray, source: str = "episodes"
+                ) -> dict[tuple[str, str], tuple[np.ndarray, pd.DataFrame]]:
+    """Per-seed curves of one task on ``grid``.
+
+    Args:
+        source: ``"episodes"`` for the learning curve (column ``curve``) or ``"progress"``
+            for the entropy (column ``entropy``).
+
+    Returns:
+        ``(observability, algorithm) -> (curves, runs)``: a ``(seeds, grid)`` array (NaN where
+        a seed has no value) and the matching rows of ``runset.runs``.
+    """
+    frame, column = ((runset.episodes, "curve") if source == "episodes"
+                     else (runset.progress, "entropy"))
+    runs = runset.runs[runset.runs["task"] == task]
+    out = {}
+    for (observability, algorithm), group in runs.groupby(["observability", "algorithm"],
+                                                          sort=True):
+        group = group.sort_values(["seed", "path"])
+        rows = []
+        for run in group["run"]:
+            data = frame[frame["run"] == run]
+            rows.append(_interpolate(data["step"].to_numpy(float),
+                                     data[column].to_numpy(float), grid))
+        out[(observability, algorithm)] = (np.vstack(rows), group)
+    return out
+
+
+def plot_task(runset: RunSet, task: str, out_dir: str | Path, n_boot: int = N_BOOT,
+              seed: int = 0, grid_points: int = GRID_POINTS) -> list[Path]:
+    """Draw one task's figure and save it as ``<slug>.png`` and ``<slug>.pdf`` in ``out_dir``.
+
+    Returns the two paths. Deterministic for the same runs, ``n_boot`` and ``seed``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs = runset.runs[runset.runs["task"] == task]
+    metric = str(runs["metric"].iloc[0]) if len(runs) else "return"
+    max_step = float(runs["steps"].max()) if len(runs) else 0.0
+    grid = np.linspace(0.0, max(max_step, 1.0), grid_points)
+    curves = {"episodes": task_curves(runset, task, grid, "episodes"),
+              "progress": task_curves(runset, task, grid, "progress")}
+
+    fig = Figure(figsize=(11.0, 7.5))
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 2, sharex=True)
+    right = sorted({o for o in runs["observability"] if o != "full"}) or ["partial"]
+    titles = ["full observations", f"{' / '.join(right)} observations"]
+    ylabels = {"episodes": ("mean discounted return, last 40 episodes"
+                            if metric == "discounted_return"
+                            else "mean return, last 40 episodes"),
+               "progress": "policy entropy"}
+    spare: dict[str, str] = {}
+    for row, source in enumerate(("episodes", "progress")):
+        for col in range(2):
+            ax = axes[row, col]
+            drawn = 0
+            for (observability, algorithm), (data, group) in curves[source].items():
+                if (observability == "full") != (col == 0):
+                    continue
+                mean, low, high = bootstrap_curve(data, n_boot=n_boot, seed=seed)
+                if not np.isfinite(mean).any():
+                    continue
+                unfinished = int((~group["finished"]).sum())
+                label = f"{algorithm} ({len(group)} seeds"
+                label += f", {unfinished} unfinished)" if unfinished else ")"
+                colour = _colour(algorithm, spare)
+                ax.plot(grid, mean, color=colour, label=label, linewidth=1.4)
+                ax.fill_between(grid, low, high, color=colour, alpha=0.25, linewidth=0)
+                drawn += 1
+            if drawn:
+                ax.legend(fontsize=8, loc="best")
+            else:
+                ax.text(0.5, 0.5, "no runs", ha="center", va="center",
+                        transform=ax.transAxes, color="gray")
+            if row == 0:
+                ax.set_title(titles[col])
+            else:
+                ax.set_xlabel("environment steps")
+            if col == 0:
+                ax.set_ylabel(ylabels[source])
+            ax.grid(True, alpha=0.3)
+    fig.suptitle(f"{task}: learning curve (top) and entropy (bottom), "
+                 f"mean over seeds with bootstrapped 95% CI")
+    fig.tight_layout()
+    stem = out_dir / figure_slug(task)
+    png, pdf = stem.with_suffix(".png"), stem.with_suffix(".pdf")
+    # Without these, PNG/PDF embed the creation time and two identical reports would differ.
+    fig.savefig(png, dpi=110, metadata={"Software": None})
+    fig.savefig(pdf, metadata={"CreationDate": None, "ModDate": None})
+    return [png, pdf]
+
+
+def plot_tasks(runset: RunSet, out_dir: str | Path, n_boot: int = N_BOOT, seed: int = 0
+               ) -> dict[str, list[Path]]:
+    """One figure per task of ``runset`` (see :func:`plot_task`); task -> its two files."""
+    return {task: plot_task(runset, task, out_dir, n_boot=n_boot, seed=seed)
+            for task in sorted(runset.runs["task"].unique())}

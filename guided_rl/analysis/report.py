@@ -1,0 +1,310 @@
+"""``grl report``: tables, figures and aggregate statistics of run folders, as Markdown.
+
+:func:`build_report` is the whole API; the CLI wires ``grl report RUNS... --out DIR
+[--n-boot N] [--seed S]`` to it. See ``docs/report.md`` for what is written and the formulas.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from guided_rl.analysis.plots import plot_tasks
+from guided_rl.analysis.runs import LAST_N, REGIMES, RunSet, load_runs, load_thesis_results
+from guided_rl.analysis.stats import (
+    N_BOOT,
+    mean_se,
+    minmax_normalise,
+    stratified_iqm,
+    stratified_probability_of_improvement,
+)
+
+__all__ = ["aggregate_frame", "build_report", "normalised_scores", "table_frame"]
+
+OBSERVABILITIES = ("full", "partial", "noisy")
+NORMALISATION = (
+    "min-max per task over every run of that task (all algorithms and regimes): "
+    "(x - min) / (max - min), 0.5 when all runs of the task score the same"
+)
+TABLE_COLUMNS = ["task", "algorithm", "observability", "metric", "mean", "se", "n_seeds",
+                 "thesis_mean", "thesis_se", "thesis_seeds", "n_runs", "n_unfinished"]
+AGGREGATE_COLUMNS = ["statistic", "algorithm", "regime", "estimate", "ci_low", "ci_high",
+                     "n_tasks", "n_runs", "tasks", "normalisation"]
+
+
+def _observability_order(values) -> list[str]:
+    known = [o for o in OBSERVABILITIES if o in set(values)]
+    return known + sorted(set(values) - set(OBSERVABILITIES))
+
+
+def table_frame(runset: RunSet) -> pd.DataFrame:
+    """One row per (task, algorithm, observability) of the runs, beside the thesis's cell.
+
+    ``mean``/``se``/``n_seeds`` are over the runs' per-seed last-40 means (runs without any
+    episode have none and are left out); ``n_runs`` counts every run and ``n_unfinished`` the
+    runs without ``summary.json``. Thesis cells of the same tasks without runs of ours are
+    included with NaN means, so that missing experiments show.
+    """
+    runs = runset.runs
+    thesis = load_thesis_results()
+    thesis = thesis[thesis["task"].isin(runs["task"].unique())]
+    ours = {}
+    for key, group in runs.groupby(["task", "algorithm", "observability"], sort=True):
+        mean, se, n = mean_se(group["last40"].to_numpy(float))
+        ours[key] = {"metric": group["metric"].iloc[0], "mean": mean, "se": se, "n_seeds": n,
+                     "n_runs": len(group), "n_unfinished": int((~group["finished"]).sum())}
+    theirs = {(r.task, r.algorithm, r.observability): r for r in thesis.itertuples()}
+    rows = []
+    for key in sorted(set(ours) | set(theirs)):
+        task, algorithm, observability = key
+        mine, ref = ours.get(key), theirs.get(key)
+        rows.append({
+            "task": task, "algorithm": algorithm, "observability": observability,
+            "metric": mine["metric"] if mine else ref.metric,
+            "mean": mine["mean"] if mine else math.nan,
+            "se": mine["se"] if mine else math.nan,
+            "n_seeds": mine["n_seeds"] if mine else 0,
+            "thesis_mean": ref.mean if ref is not None else math.nan,
+            "thesis_se": ref.se if ref is not None else math.nan,
+            "thesis_seeds": int(ref.seeds) if ref is not None else 0,
+            "n_runs": mine["n_runs"] if mine else 0,
+            "n_unfinished": mine["n_unfinished"] if mine else 0,
+        })
+    return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def normalised_scores(runset: RunSet) -> pd.DataFrame:
+    """``runset.runs`` plus ``score``: each run's last-40 mean, min-max normalised per task."""
+    runs = runset.runs.copy()
+    runs["score"] = np.nan
+    for _task, group in runs.groupby("task", sort=True):
+        values = group["last40"].to_numpy(float)
+        finite = values[np.isfinite(values)]
+        if finite.size:
+            runs.loc[group.index, "score"] = minmax_normalise(values, finite.min(), finite.max())
+    return runs
+
+
+def _by_task(group: pd.DataFrame) -> dict[str, np.ndarray]:
+    return {task: g["score"].to_numpy(float) for task, g in group.groupby("task", sort=True)}
+
+
+def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
+    """IQM per (algorithm, regime) and probability of improvement of guided over partial.
+
+    Rows with ``statistic == "iqm"``: the IQM of the normalised per-seed scores pooled over the
+    tasks the group has runs on, with a stratified-bootstrap 95% CI. Rows with ``statistic ==
+    "probability_of_improvement"`` (regime ``guided>partial``): P(guided > partial), averaged
+    over the tasks where the algorithm has both, with a stratified-bootstrap 95% CI.
+    """
+    runs = normalised_scores(runset)
+    runs = runs[np.isfinite(runs["score"].to_numpy(float))]
+    rows = []
+    groups = dict(list(runs.groupby(["algo", "regime"], sort=True)))
+    # Rows by algorithm, then full, partial, guided: the order of the thesis's tables.
+    order = sorted(groups, key=lambda k: (k[0], REGIMES.index(k[1])))
+    for algo, regime in order:
+        group = groups[(algo, regime)]
+        scores = _by_task(group)
+        estimate, low, high = stratified_iqm(scores, n_boot=n_boot, seed=seed)
+        rows.append({"statistic": "iqm", "algorithm": group["algorithm"].iloc[0],
+                     "regime": regime, "estimate": estimate, "ci_low": low, "ci_high": high,
+                     "n_tasks": len(scores), "n_runs": len(group),
+                     "tasks": ";".join(scores), "normalisation": "minmax_per_task"})
+    for algo in sorted(runs["algo"].unique()):
+        guided = runs[(runs["algo"] == algo) & (runs["regime"] == "guided")]
+        partial = runs[(runs["algo"] == algo) & (runs["regime"] == "partial")]
+        if guided.empty or partial.empty:
+            continue
+        estimate, low, high, tasks = stratified_probability_of_improvement(
+            _by_task(guided), _by_task(partial), n_boot=n_boot, seed=seed)
+        if not tasks:
+            continue
+        used = pd.concat([guided, partial])
+        rows.append({"statistic": "probability_of_improvement", "algorithm": algo.upper(),
+                     "regime": "guided>partial", "estimate": estimate, "ci_low": low,
+                     "ci_high": high, "n_tasks": len(tasks),
+                     "n_runs": int(used["task"].isin(tasks).sum()), "tasks": ";".join(tasks),
+                     "normalisation": "none (rank-based)"})
+    return pd.DataFrame(rows, columns=AGGREGATE_COLUMNS)
+
+
+# --------------------------------------------------------------------------- Markdown
+def _num(x: float) -> str:
+    return f"{x:.2f}"
+
+
+def _ours_cell(row) -> str:
+    if row is None or row["n_runs"] == 0:
+        return "—"
+    n = int(row["n_seeds"])
+    if n == 0:
+        text = "no episodes yet"
+    elif math.isnan(row["se"]):
+        text = f"{_num(row['mean'])} (1 seed)"
+    else:
+        text = f"{_num(row['mean'])} ± {_num(row['se'])} ({n} seeds)"
+    if row["n_unfinished"]:
+        text += f" ⚠ {int(row['n_unfinished'])} unfinished"
+    return text
+
+
+def _thesis_cell(row) -> str:
+    if row is None or math.isnan(row["thesis_mean"]):
+        return "—"
+    return f"{_num(row['thesis_mean'])} ± {_num(row['thesis_se'])}"
+
+
+def _task_section(task: str, table: pd.DataFrame, runs: pd.DataFrame,
+                  figures: dict[str, list[Path]], out: Path) -> list[str]:
+    rows = table[table["task"] == task]
+    task_runs = runs[runs["task"] == task]
+    observabilities = _observability_order(rows["observability"])
+    metric = rows["metric"].iloc[0]
+    lines = [f"## {task}", ""]
+    ids = ", ".join(f"`{t}`" for t in sorted(task_runs["task_id"].unique()))
+    lines.append(
+        f"Metric: `{metric}`; {len(task_runs)} runs ({int(task_runs['finished'].sum())} "
+        f"finished), task id(s) {ids}."
+    )
+    lines.append("")
+    header = ["Algorithm"]
+    for o in observabilities:
+        header += [f"{o} (ours)", f"{o} (thesis)"]
+    lines.append("| " + " | ".join(header) + " |")
+    lines.append("|" + "---|" * len(header))
+    for algorithm in sorted(rows["algorithm"].unique()):
+        cells = [algorithm]
+        for o in observabilities:
+            match = rows[(rows["algorithm"] == algorithm) & (rows["observability"] == o)]
+            row = match.iloc[0] if len(match) else None
+            cells += [_ours_cell(row), _thesis_cell(row)]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append("")
+    if task in figures:
+        png, pdf = (Path(os.path.relpath(p, out)).as_posix() for p in figures[task])
+        lines.append(f"![{task}: learning curve and entropy]({png})")
+        lines.append("")
+        lines.append(f"Figure: [{png}]({png}), [{pdf}]({pdf}).")
+        lines.append("")
+    return lines
+
+
+def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
+    lines = ["## Aggregate across tasks", "",
+             (f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATION}. "
+             "The IQM (interquartile mean, the mean of the middle 50% of runs pooled over "
+             "tasks) and its 95% CI come from a stratified bootstrap that resamples the seeds "
+             "within each task (Agarwal et al. 2021). Groups that ran on different tasks are "
+             "not directly comparable; see the task list."), ""]
+    iqm_rows = aggregate[aggregate["statistic"] == "iqm"]
+    if iqm_rows.empty:
+        lines += ["No run has episodes yet.", ""]
+    else:
+        lines += ["| Algorithm | Regime | IQM | 95% CI | Tasks | Runs |",
+                  "|---|---|---|---|---|---|"]
+        for r in iqm_rows.itertuples():
+            lines.append(f"| {r.algorithm} | {r.regime} | {r.estimate:.3f} | "
+                         f"[{r.ci_low:.3f}, {r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | "
+                         f"{r.n_runs} |")
+        lines.append("")
+    lines += ["### Probability of improvement, guided over partial", "",
+              ("P(X > Y) of a guided run X over a partial run Y of the same algorithm and task "
+              "(Mann-Whitney: each pair counts 1 if X > Y, 1/2 if tied), averaged over the tasks "
+              "where both exist; 95% CI from a stratified bootstrap. 0.5 means no difference."),
+              ""]
+    poi = aggregate[aggregate["statistic"] == "probability_of_improvement"]
+    if poi.empty:
+        lines += ["No algorithm has both guided and partial runs on a common task.", ""]
+    else:
+        lines += ["| Algorithm | P(guided > partial) | 95% CI | Tasks | Runs |",
+                  "|---|---|---|---|---|"]
+        for r in poi.itertuples():
+            lines.append(f"| {r.algorithm} | {r.estimate:.3f} | [{r.ci_low:.3f}, "
+                         f"{r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | {r.n_runs} |")
+        lines.append("")
+    return lines
+
+
+def _runs_section(runs: pd.DataFrame, out: Path) -> list[str]:
+    lines = ["## Runs", ""]
+    unfinished = runs[~runs["finished"]]
+    if unfinished.empty:
+        lines += ["Every run finished (has `summary.json`).", ""]
+    else:
+        lines += [(f"⚠ {len(unfinished)} unfinished run(s) (no `summary.json`); they are in the "
+                  "tables and curves as far as they got:"), "",
+                  "| Run | Task | Algorithm | Observability | Seed | Steps | Budget | Episodes |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in unfinished.itertuples():
+            budget = "?" if r.budget is None or pd.isna(r.budget) else f"{int(r.budget)}"
+            lines.append(f"| `{Path(os.path.relpath(r.path, out)).as_posix()}` | {r.task} | "
+                         f"{r.algorithm} | {r.observability} | {r.seed} | {int(r.steps)} | "
+                         f"{budget} | {r.episodes} |")
+        lines.append("")
+    dup = runs.groupby(["task", "algorithm", "observability", "seed"]).size()
+    dup = dup[dup > 1]
+    if len(dup):
+        lines += ["⚠ Repeated seeds (each run counts as one sample): "
+                  + "; ".join(f"{t} {a} {o} seed {s} ×{n}" for (t, a, o, s), n in dup.items()),
+                  ""]
+    return lines
+
+
+def build_report(paths: list[str | Path], out: str | Path, n_boot: int = N_BOOT,
+                 seed: int = 0) -> Path:
+    """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
+
+    Writes ``report.md`` (per-task tables of ours beside the thesis's numbers, figures,
+    aggregate statistics, unfinished runs), ``tables.csv`` (one row per task x algorithm x
+    observability: ``task, algorithm, observability, metric, mean, se, n_seeds, thesis_mean,
+    thesis_se`` then ``thesis_seeds, n_runs, n_unfinished``), ``aggregate.csv`` (IQM and
+    probability of improvement with CIs) and ``figures/<task>.png`` / ``.pdf``.
+
+    Args:
+        paths: run folders or trees of them (searched recursively).
+        out: output folder (created).
+        n_boot: bootstrap resamples for bands and CIs.
+        seed: seed of every bootstrap; the same inputs and seed give identical files.
+
+    Returns:
+        The path of ``report.md``.
+
+    Raises:
+        ValueError: a path does not exist, no run folder is found, or a run's file cannot be
+            read (the message names the file).
+    """
+    runset = load_runs(list(paths))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = table_frame(runset)
+    aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed)
+    figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
+    table.to_csv(out / "tables.csv", index=False)
+    aggregate.to_csv(out / "aggregate.csv", index=False)
+
+    runs = runset.runs
+    n_unfinished = int((~runs["finished"]).sum())
+    lines = [
+        "# guided_rl report", "",
+        (f"{len(runs)} runs ({len(runs) - n_unfinished} finished, {n_unfinished} unfinished) "
+        f"on {runs['task'].nunique()} task(s). Bootstrap: {n_boot} resamples, seed {seed}."), "",
+        (f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
+        "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "
+        "error std(ddof=1)/sqrt(seeds), as in the thesis's tables 4.4-4.6. Guided runs are "
+        "`<ALGO>-guided` under the partial (noisy) observability. Figures: learning curve (top) "
+        "and entropy (bottom), full observations left and partial right; shaded: bootstrapped "
+        "95% CI of the mean over seeds."), "",
+        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv).", "",
+    ]
+    for task in sorted(runs["task"].unique()):
+        lines += _task_section(task, table, runs, figures, out)
+    lines += _aggregate_section(aggregate)
+    lines += _runs_section(runs, out)
+    report = out / "report.md"
+    report.write_text("\n".join(lines).rstrip() + "\n")
+    return report

@@ -1,0 +1,332 @@
+"""Find run folders and load them into tidy pandas frames (spec grl.md §6).
+
+The run folder is the record: everything here is read from a run's own files
+(``config.json``, ``episodes.csv``, ``progress.csv``, ``summary.json``), never from the code
+that produced it, so a report can be rebuilt from copied folders alone.
+
+A *run folder* is a directory holding ``config.json`` together with at least one of
+``episodes.csv``, ``progress.csv`` or ``summary.json``. A folder with ``config.json`` only (a
+run that has not started training yet) is not a run; a sweep's own ``config.json`` one level
+up is therefore not mistaken for a run either. Runs without ``summary.json`` are *unfinished*:
+they are loaded as far as they got and flagged.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.resources
+import json
+import os
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+__all__ = [
+    "LAST_N",
+    "MUJOCO_TASKS",
+    "RunSet",
+    "find_runs",
+    "last_n_series",
+    "load_runs",
+    "load_thesis_results",
+    "task_metric",
+    "thesis_labels",
+    "thesis_task",
+]
+
+LAST_N = 40
+"""Episodes in the thesis's table metric and learning curve (the last 40 training episodes)."""
+
+MUJOCO_TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer",
+                "Walker2d")
+"""The masked MuJoCo tasks, whose ``-POMDP`` suffix the thesis drops."""
+
+REGIMES = ("full", "partial", "guided")
+_LOG_FILES = ("episodes.csv", "progress.csv", "summary.json")
+_EPISODE_COLUMNS = ("step", "return", "discounted_return")
+_PROGRESS_COLUMNS = ("step", "entropy")
+_CONFIG_KEYS = ("task", "algo", "regime", "seed")
+_ROCKSAMPLE = re.compile(r"^RockSample-(\d+)-(\d+)$")
+
+
+# --------------------------------------------------------------------------- thesis naming
+def thesis_task(task_id: str) -> str:
+    """The thesis's name of a Gymnasium task id.
+
+    ``guided_rl/RockSample-4-4-v0`` -> ``RockSample(4,4)``, ``guided_rl/Hopper-POMDP-v0`` ->
+    ``Hopper``, ``guided_rl/LunarLander-POMDP-v0`` -> ``LunarLander-POMDP``. Ids of other
+    namespaces lose only a ``-v0`` suffix (``acme/Foo-v0`` -> ``acme/Foo``).
+    """
+    name = task_id.removeprefix("guided_rl/").removesuffix("-v0")
+    base = name.removesuffix("-POMDP")
+    if base in MUJOCO_TASKS:
+        return base
+    match = _ROCKSAMPLE.match(name)
+    if match:
+        return f"RockSample({match.group(1)},{match.group(2)})"
+    return name
+
+
+def thesis_labels(task_id: str, algo: str, regime: str) -> tuple[str, str, str]:
+    """``(task, algorithm, observability)`` in the thesis's naming.
+
+    ``full`` -> observability ``full``, algorithm upper-case; ``partial`` -> ``partial``;
+    ``guided`` -> ``partial`` with algorithm ``<ALGO>-guided``. Noisy-LunarLander's partial and
+    guided runs are observability ``noisy``, as in the thesis's section 4.3.4.
+    """
+    if regime not in REGIMES:
+        raise ValueError(f"unknown regime {regime!r}; expected one of {', '.join(REGIMES)}")
+    task = thesis_task(task_id)
+    algorithm = algo.upper() + ("-guided" if regime == "guided" else "")
+    observability = "full" if regime == "full" else "partial"
+    if task == "Noisy-LunarLander" and observability == "partial":
+        observability = "noisy"
+    return task, algorithm, observability
+
+
+_THESIS_COLUMNS = ("table", "task", "observability", "algorithm", "mean", "se", "seeds",
+                   "steps", "metric")
+
+
+@lru_cache(maxsize=1)
+def _thesis_results() -> pd.DataFrame:
+    resource = importlib.resources.files("guided_rl") / "data" / "thesis_results.csv"
+    with resource.open("r", newline="") as handle:
+        rows = list(csv.reader(handle))
+    header, body = rows[0], [r for r in rows[1:] if r]
+    if tuple(header) != _THESIS_COLUMNS:
+        raise ValueError(f"unexpected header in {resource}: {','.join(header)}")
+    tail = len(_THESIS_COLUMNS) - 2
+    records = []
+    for row in body:
+        # The file writes task names such as RockSample(4,4) unquoted; the task is the only
+        # field that can hold commas, so it is everything between the first and last seven.
+        records.append([row[0], ",".join(row[1:-tail]), *row[-tail:]])
+    frame = pd.DataFrame(records, columns=list(_THESIS_COLUMNS))
+    for column in ("mean", "se"):
+        frame[column] = frame[column].astype(float)
+    for column in ("seeds", "steps"):
+        frame[column] = frame[column].astype(int)
+    return frame
+
+
+def load_thesis_results() -> pd.DataFrame:
+    """Every number the thesis published (``guided_rl/data/thesis_results.csv``), as a copy.
+
+    Columns: ``table, task, observability, algorithm, mean, se, seeds, steps, metric``.
+    """
+    return _thesis_results().copy()
+
+
+def task_metric(task: str) -> str:
+    """Column of ``episodes.csv`` the thesis reports for ``task`` (thesis naming).
+
+    Taken from the thesis table when the task is there; else ``discounted_return`` for any
+    RockSample and ``return`` otherwise.
+    """
+    thesis = _thesis_results()
+    metrics = thesis.loc[thesis["task"] == task, "metric"].unique()
+    if len(metrics):
+        return str(metrics[0])
+    return "discounted_return" if task.startswith("RockSample") else "return"
+
+
+# --------------------------------------------------------------------------- discovery
+def _is_run(folder: Path) -> bool:
+    return (folder / "config.json").is_file() and any((folder / f).is_file() for f in _LOG_FILES)
+
+
+def find_runs(paths: list[str | Path] | str | Path) -> list[Path]:
+    """Run folders under ``paths``, sorted and without duplicates.
+
+    Each path may be one run folder or any tree of them (searched recursively; a run's own
+    subfolders, e.g. checkpoints, are not searched). Raises ``ValueError`` when a path does not
+    exist or when no run folder is found at all.
+    """
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
+    found: set[Path] = set()
+    for raw in paths:
+        path = Path(raw)
+        if not path.exists():
+            raise ValueError(f"run path does not exist: {path}")
+        if path.is_file():
+            # Accept a run's file (e.g. .../config.json) as a pointer to its folder.
+            path = path.parent
+        if _is_run(path):
+            found.add(path.resolve())
+            continue
+        for root, dirs, _files in os.walk(path):
+            folder = Path(root)
+            if _is_run(folder):
+                found.add(folder.resolve())
+                dirs[:] = []  # a run's subfolders hold checkpoints, not runs
+            else:
+                dirs.sort()
+    if not found:
+        shown = ", ".join(str(p) for p in paths) or "(no paths given)"
+        raise ValueError(
+            f"no run folder (config.json with episodes.csv, progress.csv or summary.json) "
+            f"found under: {shown}"
+        )
+    return sorted(found)
+
+
+# --------------------------------------------------------------------------- loading
+def _read_json(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from err
+    if not isinstance(data, dict):
+        raise ValueError(  # noqa: TRY004  (a corrupt file, the documented ValueError)
+            f"cannot read {path}: expected a JSON object, got {type(data).__name__}"
+        )
+    return data
+
+
+def _read_csv(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
+    try:
+        frame = pd.read_csv(path)
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from err
+    missing = [c for c in required if c not in frame.columns]
+    if missing:
+        raise ValueError(f"cannot read {path}: missing column(s) {', '.join(missing)}")
+    for column in frame.columns:
+        converted = pd.to_numeric(frame[column], errors="coerce")
+        # A value that is there but is not a number is corruption, not a missing entry.
+        bad = converted.isna() & frame[column].notna()
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0]) + 2  # +1 header, +1 one-based
+            raise ValueError(f"cannot read {path}: non-numeric {column!r} on line {row}")
+        frame[column] = converted.astype(float)
+    if frame["step"].isna().any():
+        raise ValueError(f"cannot read {path}: empty 'step' entries")
+    return frame
+
+
+def _load_config(path: Path) -> dict:
+    config = _read_json(path)
+    missing = [k for k in _CONFIG_KEYS if k not in config]
+    if missing:
+        raise ValueError(f"cannot read {path}: missing key(s) {', '.join(missing)}")
+    if not isinstance(config["task"], str) or not isinstance(config["algo"], str):
+        # A wrong type in the file is a corrupt record: the documented ValueError.
+        raise ValueError(f"cannot read {path}: 'task' and 'algo' must be strings")  # noqa: TRY004
+    if config["regime"] not in REGIMES:
+        raise ValueError(
+            f"cannot read {path}: regime {config['regime']!r} is not one of {', '.join(REGIMES)}"
+        )
+    try:
+        config["seed"] = int(config["seed"])
+        config["steps"] = int(config["steps"]) if config.get("steps") is not None else None
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"cannot read {path}: 'seed' and 'steps' must be integers") from err
+    return config
+
+
+def last_n_series(values: np.ndarray, n: int = LAST_N) -> np.ndarray:
+    """At each episode, the mean of the last ``n`` episodes so far (fewer at the start).
+
+    This is the learning curve's y value, the same quantity ``progress.csv`` logs as
+    ``last40_return``.
+    """
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return values
+    cumsum = np.concatenate([[0.0], np.cumsum(values)])
+    index = np.arange(1, values.size + 1)
+    start = np.maximum(index - n, 0)
+    return (cumsum[index] - cumsum[start]) / (index - start)
+
+
+@dataclass
+class RunSet:
+    """Loaded runs as tidy frames, one row per run / episode / progress row.
+
+    Attributes:
+        runs: one row per run: ``run`` (index into the other frames), ``path``, ``task_id``,
+            ``algo``, ``regime``, ``seed``, ``budget`` (config ``steps``), thesis naming
+            ``task``, ``algorithm``, ``observability``, the reported ``metric``, ``finished``
+            (``summary.json`` present), ``steps`` reached (last episode's step, or the summary's),
+            ``episodes`` and ``last40`` (the run's mean ``metric`` over its last 40 episodes,
+            NaN without episodes).
+        episodes: ``episodes.csv`` of every run plus ``run`` and ``curve`` (mean ``metric`` of
+            the last 40 episodes at that episode, the learning curve).
+        progress: ``progress.csv`` of every run plus ``run`` (empty when no run has one).
+    """
+
+    runs: pd.DataFrame
+    episodes: pd.DataFrame
+    progress: pd.DataFrame
+
+
+def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
+    config = _load_config(folder / "config.json")
+    finished = (folder / "summary.json").is_file()
+    summary = _read_json(folder / "summary.json") if finished else {}
+    task, algorithm, observability = thesis_labels(config["task"], config["algo"],
+                                                   config["regime"])
+    metric = task_metric(task)
+
+    episodes_path = folder / "episodes.csv"
+    if episodes_path.is_file():
+        episodes = _read_csv(episodes_path, _EPISODE_COLUMNS)
+    elif finished:
+        raise ValueError(f"cannot read {episodes_path}: a finished run must have it")
+    else:  # training has not logged anything yet
+        episodes = pd.DataFrame({c: pd.Series(dtype=float) for c in _EPISODE_COLUMNS})
+    progress_path = folder / "progress.csv"
+    progress = (_read_csv(progress_path, _PROGRESS_COLUMNS) if progress_path.is_file()
+                else pd.DataFrame({c: pd.Series(dtype=float) for c in _PROGRESS_COLUMNS}))
+
+    values = episodes[metric].to_numpy(dtype=float)
+    episodes["curve"] = last_n_series(values)
+    episodes.insert(0, "run", index)
+    progress.insert(0, "run", index)
+    last_step = float(episodes["step"].iloc[-1]) if len(episodes) else 0.0
+    if len(progress):
+        last_step = max(last_step, float(progress["step"].iloc[-1]))
+    steps = summary.get("steps", last_step) if finished else last_step
+    row = {
+        "run": index,
+        "path": str(folder),
+        "task_id": config["task"],
+        "algo": config["algo"],
+        "regime": config["regime"],
+        "seed": config["seed"],
+        "budget": config["steps"],
+        "task": task,
+        "algorithm": algorithm,
+        "observability": observability,
+        "metric": metric,
+        "finished": finished,
+        "steps": float(steps) if steps is not None else last_step,
+        "episodes": len(episodes),
+        "last40": float(np.mean(values[-LAST_N:])) if len(values) else float("nan"),
+    }
+    return row, episodes, progress
+
+
+def load_runs(paths: list[str | Path] | str | Path) -> RunSet:
+    """Find every run folder under ``paths`` (see :func:`find_runs`) and load it.
+
+    Raises ``ValueError`` naming the file when a ``config.json``, ``episodes.csv``,
+    ``progress.csv`` or ``summary.json`` cannot be read, and when no run is found.
+    """
+    rows, episodes, progress = [], [], []
+    for index, folder in enumerate(find_runs(paths)):
+        row, ep, pr = _load_run(folder, index)
+        rows.append(row)
+        episodes.append(ep)
+        progress.append(pr)
+    return RunSet(
+        runs=pd.DataFrame(rows),
+        episodes=pd.concat(episodes, ignore_index=True),
+        progress=pd.concat(progress, ignore_index=True),
+    )

@@ -1,0 +1,242 @@
+"""Statistics of the report: pure numpy/scipy, every random draw from an explicit seed.
+
+- Table cells (spec grl.md §6): per seed the mean of its last 40 training episodes, then the
+  mean over seeds +- the standard error ``std(ddof=1) / sqrt(n)``.
+- Bands: percentile bootstrap 95% confidence interval of the mean over seeds.
+- Aggregates across tasks, after Agarwal et al. (2021), "Deep RL at the edge of the statistical
+  precipice" (rliable): the interquartile mean (IQM) of per-task normalised scores and the
+  probability of improvement, both with stratified-bootstrap confidence intervals (seeds are
+  resampled within each task, so every task keeps its number of runs).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy import stats as sps
+
+__all__ = [
+    "bootstrap_ci",
+    "bootstrap_curve",
+    "iqm",
+    "last_n_mean",
+    "mean_se",
+    "minmax_normalise",
+    "probability_of_improvement",
+    "stratified_bootstrap_ci",
+    "stratified_iqm",
+    "stratified_probability_of_improvement",
+]
+
+N_BOOT = 2000
+ALPHA = 0.05
+
+
+def last_n_mean(values: Sequence[float] | np.ndarray, n: int = 40) -> float:
+    """Mean of the last ``n`` values (all of them when fewer); NaN when there are none."""
+    values = np.asarray(values, dtype=float)
+    return float(values[-n:].mean()) if values.size else float("nan")
+
+
+def mean_se(values: Sequence[float] | np.ndarray) -> tuple[float, float, int]:
+    """``(mean, standard error, n)`` of the finite ``values``; SE = std(ddof=1) / sqrt(n).
+
+    The SE is NaN for fewer than two values; the mean is NaN for none.
+    """
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n == 0:
+        return float("nan"), float("nan"), 0
+    se = float(x.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+    return float(x.mean()), se, n
+
+
+def _resample_indices(rng: np.random.Generator, n: int, n_boot: int) -> np.ndarray:
+    # One draw of (n_boot, n) indices; every bootstrap here uses this helper so that a
+    # direct computation with the same seed reproduces it exactly.
+    return rng.integers(0, n, size=(n_boot, n))
+
+
+def bootstrap_ci(values: Sequence[float] | np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
+                 alpha: float = ALPHA) -> tuple[float, float]:
+    """Percentile bootstrap ``(low, high)`` ``1 - alpha`` confidence interval of the mean.
+
+    Draws ``n_boot`` resamples of the finite values with replacement using
+    ``numpy.random.default_rng(seed).integers(0, n, (n_boot, n))`` and returns the
+    ``alpha/2`` and ``1 - alpha/2`` percentiles of the resample means. ``(nan, nan)`` without
+    values; a single value (or identical values) gives a degenerate interval.
+    """
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    means = x[_resample_indices(rng, x.size, n_boot)].mean(axis=1)
+    low, high = np.percentile(means, [100 * alpha / 2, 100 * (1 - alpha / 2)])
+    return float(low), float(high)
+
+
+def bootstrap_curve(curves: np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
+                    alpha: float = ALPHA) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and percentile-bootstrap band over seeds of curves on a common grid.
+
+    Args:
+        curves: ``(seeds, grid)`` array; NaN where a seed has no value (before its first or
+            after its last logged point, e.g. an unfinished run).
+        n_boot, seed, alpha: as in :func:`bootstrap_ci`.
+
+    Returns:
+        ``(mean, low, high)`` arrays of length ``grid``: at each grid point the mean over the
+        seeds that have a value there and the band of the mean. Seeds are resampled as whole
+        curves (the same resample for every grid point), so where every seed has a value the
+        band equals :func:`bootstrap_ci` of that column with the same seed.
+    """
+    x = np.atleast_2d(np.asarray(curves, dtype=float))
+    n, grid = x.shape
+    nan = np.full(grid, np.nan)
+    if n == 0:
+        return nan, nan.copy(), nan.copy()
+    present = np.isfinite(x)
+    count = present.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(count > 0, np.where(present, x, 0.0).sum(axis=0) / count, np.nan)
+    rng = np.random.default_rng(seed)
+    idx = _resample_indices(rng, n, n_boot)
+    # Resample counts per seed turn every bootstrap mean into one matrix product, which also
+    # lets seeds without a value at a grid point drop out of that point's mean.
+    weights = np.zeros((n_boot, n))
+    np.add.at(weights, (np.arange(n_boot)[:, None], idx), 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        boot = (weights @ np.where(present, x, 0.0)) / (weights @ present.astype(float))
+    low, high = nan.copy(), nan.copy()
+    has = count > 0
+    if has.any():
+        with np.errstate(invalid="ignore"):
+            q = np.nanpercentile(boot[:, has], [100 * alpha / 2, 100 * (1 - alpha / 2)], axis=0)
+        low[has], high[has] = q[0], q[1]
+    return mean, low, high
+
+
+def iqm(values: Sequence[float] | np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50% of the values (``trim_mean(x, 0.25)``).
+
+    This is rliable's IQM (Agarwal et al. 2021): scipy trims ``int(0.25 * n)`` values from each
+    end, e.g. ``1..8`` -> mean of ``3, 4, 5, 6`` = 4.5. NaN without finite values.
+    """
+    x = np.asarray(values, dtype=float).ravel()
+    x = x[np.isfinite(x)]
+    return float(sps.trim_mean(x, 0.25)) if x.size else float("nan")
+
+
+def probability_of_improvement(x: Sequence[float] | np.ndarray,
+                               y: Sequence[float] | np.ndarray) -> float:
+    """``P(X > Y)`` of one task: the Mann-Whitney U statistic over ``len(x) * len(y)``.
+
+    Every pair ``(x_i, y_j)`` counts 1 when ``x_i > y_j``, 1/2 when tied, 0 otherwise.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    if x.size == 0 or y.size == 0:
+        return float("nan")
+    diff = x[:, None] - y[None, :]
+    return float(((diff > 0) + 0.5 * (diff == 0)).mean())
+
+
+def _poi_batch(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    # x: (n_boot, m), y: (n_boot, k) -> (n_boot,) probabilities of improvement.
+    diff = x[:, :, None] - y[:, None, :]
+    return ((diff > 0) + 0.5 * (diff == 0)).mean(axis=(1, 2))
+
+
+def minmax_normalise(values: np.ndarray, low: float, high: float) -> np.ndarray:
+    """``(values - low) / (high - low)``; 0.5 everywhere when ``high == low``."""
+    values = np.asarray(values, dtype=float)
+    if not np.isfinite(high - low) or high == low:
+        return np.full_like(values, 0.5)
+    return (values - low) / (high - low)
+
+
+def _finite_tasks(scores: Mapping[str, Sequence[float]]) -> dict[str, np.ndarray]:
+    out = {}
+    for task in sorted(scores):  # sorted: the draw order, hence the result, is fixed
+        x = np.asarray(scores[task], dtype=float).ravel()
+        x = x[np.isfinite(x)]
+        if x.size:
+            out[task] = x
+    return out
+
+
+def stratified_iqm(scores: Mapping[str, Sequence[float]], n_boot: int = N_BOOT, seed: int = 0,
+                   alpha: float = ALPHA) -> tuple[float, float, float]:
+    """IQM of all runs pooled over tasks with a stratified-bootstrap CI.
+
+    Args:
+        scores: task -> normalised score of each run (seed) of that task.
+
+    Returns:
+        ``(iqm, low, high)``: the IQM of the pooled scores and the percentile CI of the IQM
+        over ``n_boot`` resamples that draw each task's runs with replacement within the task.
+    """
+    tasks = _finite_tasks(scores)
+    if not tasks:
+        return float("nan"), float("nan"), float("nan")
+    point = iqm(np.concatenate(list(tasks.values())))
+    rng = np.random.default_rng(seed)
+    pooled = np.concatenate(
+        [x[_resample_indices(rng, x.size, n_boot)] for x in tasks.values()], axis=1
+    )
+    boot = sps.trim_mean(pooled, 0.25, axis=1)
+    low, high = np.percentile(boot, [100 * alpha / 2, 100 * (1 - alpha / 2)])
+    return point, float(low), float(high)
+
+
+def stratified_probability_of_improvement(
+    x_scores: Mapping[str, Sequence[float]], y_scores: Mapping[str, Sequence[float]],
+    n_boot: int = N_BOOT, seed: int = 0, alpha: float = ALPHA,
+) -> tuple[float, float, float, list[str]]:
+    """Average over tasks of ``P(X > Y)`` with a stratified-bootstrap CI.
+
+    Only tasks where both ``x_scores`` and ``y_scores`` have runs count. Each bootstrap
+    resample draws X's and Y's runs with replacement within every task, independently.
+
+    Returns:
+        ``(estimate, low, high, tasks)``; NaNs and no tasks when no task has both.
+    """
+    xs, ys = _finite_tasks(x_scores), _finite_tasks(y_scores)
+    tasks = [t for t in xs if t in ys]
+    if not tasks:
+        return float("nan"), float("nan"), float("nan"), []
+    point = float(np.mean([probability_of_improvement(xs[t], ys[t]) for t in tasks]))
+    rng = np.random.default_rng(seed)
+    boot = np.zeros(n_boot)
+    for t in tasks:
+        x, y = xs[t], ys[t]
+        boot += _poi_batch(x[_resample_indices(rng, x.size, n_boot)],
+                           y[_resample_indices(rng, y.size, n_boot)])
+    boot /= len(tasks)
+    low, high = np.percentile(boot, [100 * alpha / 2, 100 * (1 - alpha / 2)])
+    return point, float(low), float(high), tasks
+
+
+def stratified_bootstrap_ci(scores: Mapping[str, Sequence[float]], statistic=iqm,
+                            n_boot: int = N_BOOT, seed: int = 0,
+                            alpha: float = ALPHA) -> tuple[float, float, float]:
+    """Any pooled ``statistic`` (default IQM) with a stratified-bootstrap percentile CI.
+
+    Slower than :func:`stratified_iqm` (one call per resample) but general; for the IQM the
+    two agree exactly with the same seed.
+    """
+    tasks = _finite_tasks(scores)
+    if not tasks:
+        return float("nan"), float("nan"), float("nan")
+    point = float(statistic(np.concatenate(list(tasks.values()))))
+    rng = np.random.default_rng(seed)
+    pooled = np.concatenate(
+        [x[_resample_indices(rng, x.size, n_boot)] for x in tasks.values()], axis=1
+    )
+    boot = np.array([statistic(row) for row in pooled])
+    low, high = np.percentile(boot, [100 * alpha / 2, 100 * (1 - alpha / 2)])
+    return point, float(low), float(high)

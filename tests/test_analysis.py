@@ -1,0 +1,287 @@
+"""The analysis behind ``grl report``, on synthetic run folders with known numbers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from scipy import stats as sps
+
+from guided_rl.analysis import build_report, find_runs, load_runs
+from guided_rl.analysis.runs import (
+    last_n_series,
+    load_thesis_results,
+    thesis_labels,
+    thesis_task,
+)
+from guided_rl.analysis.stats import (
+    bootstrap_ci,
+    bootstrap_curve,
+    iqm,
+    last_n_mean,
+    mean_se,
+    probability_of_improvement,
+    stratified_bootstrap_ci,
+    stratified_iqm,
+    stratified_probability_of_improvement,
+)
+
+ROCK = "guided_rl/RockSample-4-4-v0"
+HOPPER = "guided_rl/Hopper-POMDP-v0"
+
+
+def make_run(root: Path, name: str, task: str, algo: str, regime: str, seed: int,
+             returns, discounted=None, finished: bool = True, episode_len: int = 100,
+             budget: int | None = None) -> Path:
+    """Write a run folder whose episode ``i`` ends at step ``(i + 1) * episode_len``."""
+    folder = root / name
+    folder.mkdir(parents=True)
+    returns = np.asarray(returns, dtype=float)
+    discounted = returns if discounted is None else np.asarray(discounted, dtype=float)
+    steps = (np.arange(len(returns)) + 1) * episode_len
+    budget = budget if budget is not None else int(steps[-1]) if len(steps) else 1000
+    config = {"task": task, "algo": algo, "regime": regime, "seed": seed, "steps": budget,
+              "n_envs": 1, "_meta": {"command": ["grl", "train"]}}
+    (folder / "config.json").write_text(json.dumps(config))
+    pd.DataFrame({"step": steps, "return": returns, "discounted_return": discounted,
+                  "length": episode_len, "full_share": 0.5, "p_full": 0.5}).to_csv(
+        folder / "episodes.csv", index=False)
+    # Two episodes per iteration; entropy decays with the seed as offset.
+    it_steps = steps[1::2]
+    pd.DataFrame({"step": it_steps, "iteration": np.arange(len(it_steps)), "p_full": 0.5,
+                  "full_share": 0.5, "entropy": 2.0 * np.exp(-it_steps / 2000.0) + 0.01 * seed,
+                  "last40_return": 0.0, "last40_discounted_return": 0.0}).to_csv(
+        folder / "progress.csv", index=False)
+    if finished:
+        (folder / "summary.json").write_text(json.dumps({
+            "task": task, "algo": algo, "regime": regime, "seed": seed,
+            "steps": int(steps[-1]), "last40_return": float(returns[-40:].mean()),
+            "last40_discounted_return": float(discounted[-40:].mean())}))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def tree(tmp_path_factory) -> Path:
+    """A sweep tree: RockSample(4,4) x {COPOS partial, guided, full} and Hopper SAC runs."""
+    root = tmp_path_factory.mktemp("runs")
+    episodes = np.arange(50, dtype=float)
+    for seed in range(3):
+        # Discounted returns 0..49 + seed: last-40 mean 29.5 + seed. The undiscounted column
+        # is different so that a wrong metric shows.
+        make_run(root / "rock" / "guided", f"s{seed}", ROCK, "copos", "guided", seed,
+                 returns=100 + episodes, discounted=episodes + seed)
+        make_run(root / "rock" / "partial", f"s{seed}", ROCK, "copos", "partial", seed,
+                 returns=100 + episodes, discounted=episodes / 2 + seed)
+        make_run(root / "rock" / "full", f"s{seed}", ROCK, "copos", "full", seed,
+                 returns=100 + episodes, discounted=episodes + 2 * seed)
+    for seed in range(2):
+        make_run(root / "hopper", f"partial{seed}", HOPPER, "sac", "partial", seed,
+                 returns=10 * episodes + seed)
+        make_run(root / "hopper", f"guided{seed}", HOPPER, "sac", "guided", seed,
+                 returns=20 * episodes + seed)
+    # One unfinished guided SAC run, 20 episodes in.
+    make_run(root / "hopper", "guided9", HOPPER, "sac", "guided", 9,
+             returns=20 * np.arange(20.0), finished=False, budget=10000)
+    return root
+
+
+@pytest.fixture(scope="module")
+def report(tree, tmp_path_factory) -> Path:
+    return build_report([tree], tmp_path_factory.mktemp("report"), n_boot=200, seed=3)
+
+
+# --------------------------------------------------------------------------- naming
+def test_thesis_naming():
+    assert thesis_task(ROCK) == "RockSample(4,4)"
+    assert thesis_task("guided_rl/RockSample-5-7-v0") == "RockSample(5,7)"
+    assert thesis_task(HOPPER) == "Hopper"
+    assert thesis_task("guided_rl/LunarLander-POMDP-v0") == "LunarLander-POMDP"
+    assert thesis_task("acme/Thing-v0") == "acme/Thing"
+    assert thesis_labels(ROCK, "copos", "guided") == ("RockSample(4,4)", "COPOS-guided", "partial")
+    assert thesis_labels(HOPPER, "sac", "full") == ("Hopper", "SAC", "full")
+    noisy = "guided_rl/Noisy-LunarLander-v0"
+    assert thesis_labels(noisy, "copos", "guided") == ("Noisy-LunarLander", "COPOS-guided", "noisy")
+    assert thesis_labels(noisy, "copos", "partial")[2] == "noisy"
+    assert thesis_labels(noisy, "copos", "full")[2] == "full"
+
+
+def test_thesis_results_parse_rocksample_names():
+    # The data file writes RockSample(4,4) unquoted; the loader must keep the name whole.
+    thesis = load_thesis_results()
+    cell = thesis[(thesis.task == "RockSample(4,4)") & (thesis.algorithm == "COPOS-guided")]
+    assert (cell["mean"].item(), cell["se"].item(), cell["metric"].item()) == (
+        11.83, 0.30, "discounted_return")
+    assert len(thesis) == 81 and set(thesis.observability) == {"full", "partial", "noisy"}
+
+
+# --------------------------------------------------------------------------- loading
+def test_find_runs_tree_and_single(tree):
+    runs = find_runs([tree])
+    assert len(runs) == 3 * 3 + 2 * 2 + 1
+    assert find_runs([tree / "rock" / "full" / "s1"]) == [(tree / "rock" / "full" / "s1").resolve()]
+    # A path given twice (or nested in another) is loaded once.
+    assert len(find_runs([tree, tree / "hopper"])) == len(runs)
+
+
+def test_per_seed_last40_and_table(tree, report):
+    runset = load_runs([tree / "rock" / "guided"])
+    got = runset.runs.sort_values("seed")["last40"].to_numpy()
+    np.testing.assert_allclose(got, [29.5, 30.5, 31.5])  # discounted column for RockSample
+    assert set(runset.runs["metric"]) == {"discounted_return"}
+    hopper = load_runs([tree / "hopper"]).runs
+    assert set(hopper["metric"]) == {"return"}
+    np.testing.assert_allclose(
+        hopper[hopper["seed"] == 0].sort_values("algorithm")["last40"], [10 * 29.5, 20 * 29.5])
+
+    table = pd.read_csv(report.parent / "tables.csv")
+    assert list(table.columns[:9]) == ["task", "algorithm", "observability", "metric", "mean",
+                                       "se", "n_seeds", "thesis_mean", "thesis_se"]
+    cell = table[(table.task == "RockSample(4,4)") & (table.algorithm == "COPOS-guided")
+                 & (table.observability == "partial")].iloc[0]
+    assert cell["mean"] == pytest.approx(30.5)
+    assert cell["se"] == pytest.approx(np.std([29.5, 30.5, 31.5], ddof=1) / np.sqrt(3))
+    assert cell["n_seeds"] == 3
+    assert (cell["thesis_mean"], cell["thesis_se"]) == (11.83, 0.30)
+    # The thesis's cells without runs of ours are listed too (TRPO on RockSample).
+    assert "TRPO" in set(table[table.task == "RockSample(4,4)"].algorithm)
+
+
+def test_last_n_helpers():
+    values = np.arange(100.0)
+    assert last_n_mean(values) == pytest.approx(np.mean(values[-40:]))
+    assert np.isnan(last_n_mean([]))
+    curve = last_n_series(values)
+    assert curve[0] == 0 and curve[9] == pytest.approx(4.5)
+    assert curve[-1] == pytest.approx(np.mean(values[-40:]))
+    mean, se, n = mean_se([1.0, 2.0, 3.0, np.nan])
+    assert (mean, n) == (2.0, 3) and se == pytest.approx(1 / np.sqrt(3))
+
+
+# --------------------------------------------------------------------------- statistics
+def test_bootstrap_ci_matches_direct_computation():
+    x = np.array([3.0, 1.0, 4.0, 1.0, 5.0, 9.0, 2.0, 6.0])
+    low, high = bootstrap_ci(x, n_boot=500, seed=7)
+    rng = np.random.default_rng(7)
+    means = x[rng.integers(0, x.size, size=(500, x.size))].mean(axis=1)
+    assert (low, high) == tuple(np.percentile(means, [2.5, 97.5]))
+    assert low < x.mean() < high
+    assert bootstrap_ci(x, n_boot=500, seed=7) == (low, high)  # seeded
+    same = bootstrap_ci(np.full(6, 2.5), n_boot=500, seed=1)
+    assert same[0] == pytest.approx(2.5) and same[1] == pytest.approx(2.5)
+
+
+def test_bootstrap_curve_agrees_with_ci_and_skips_missing():
+    rng = np.random.default_rng(0)
+    curves = rng.normal(size=(5, 4))
+    mean, low, high = bootstrap_curve(curves, n_boot=300, seed=2)
+    for j in range(4):
+        assert (low[j], high[j]) == pytest.approx(bootstrap_ci(curves[:, j], 300, seed=2))
+    np.testing.assert_allclose(mean, curves.mean(axis=0))
+    curves[0, 3] = np.nan  # seed 0 stopped early: the last point averages the other seeds
+    mean, low, high = bootstrap_curve(curves, n_boot=300, seed=2)
+    assert mean[3] == pytest.approx(curves[1:, 3].mean())
+    assert low[3] <= mean[3] <= high[3]
+
+
+def test_iqm():
+    assert iqm(np.arange(1, 9)) == pytest.approx(np.mean([3, 4, 5, 6]))
+    x = np.random.default_rng(1).normal(size=37)
+    assert iqm(x) == pytest.approx(sps.trim_mean(x, 0.25))
+    scores = {"a": np.arange(1.0, 9.0), "b": np.arange(10.0, 15.0)}
+    point, low, high = stratified_iqm(scores, n_boot=300, seed=4)
+    assert point == pytest.approx(iqm(np.concatenate(list(scores.values()))))
+    assert low <= point <= high
+    assert (point, low, high) == pytest.approx(stratified_bootstrap_ci(scores, iqm, 300, 4))
+
+
+def test_probability_of_improvement():
+    better, worse = np.array([5.0, 6.0, 7.0]), np.array([1.0, 2.0, 3.0, 4.0])
+    assert probability_of_improvement(better, worse) == 1.0
+    assert probability_of_improvement(worse, better) == 0.0
+    assert probability_of_improvement(better, better) == 0.5
+    assert probability_of_improvement([1.0, 2.0], [2.0]) == 0.25  # a tie counts 1/2
+    x = {"t1": better, "t2": better + 10}
+    y = {"t1": worse, "t2": worse + 10, "t3": worse}  # t3 has no guided runs: left out
+    est, low, high, tasks = stratified_probability_of_improvement(x, y, n_boot=200, seed=0)
+    assert (est, low, high, tasks) == (1.0, 1.0, 1.0, ["t1", "t2"])
+    est, low, high, _ = stratified_probability_of_improvement(y, x, n_boot=200, seed=0)
+    assert (est, low, high) == (0.0, 0.0, 0.0)
+    est, low, high, _ = stratified_probability_of_improvement(x, x, n_boot=200, seed=0)
+    assert est == 0.5 and low <= 0.5 <= high
+
+
+# --------------------------------------------------------------------------- the report
+def test_report_files(report):
+    out = report.parent
+    assert report.name == "report.md"
+    for stem in ("RockSample-4-4", "Hopper"):
+        for suffix in (".png", ".pdf"):
+            path = out / "figures" / f"{stem}{suffix}"
+            assert path.stat().st_size > 1024, path
+    text = report.read_text()
+    assert "figures/RockSample-4-4.png" in text
+    row = next(line for line in text.splitlines() if line.startswith("| COPOS-guided |")
+               and "30.50" in line)
+    assert "30.50 ± 0.58 (3 seeds) | 11.83 ± 0.30" in row
+    aggregate = pd.read_csv(out / "aggregate.csv")
+    poi = aggregate[aggregate.statistic == "probability_of_improvement"].set_index("algorithm")
+    assert poi.loc["COPOS", "estimate"] == 1.0  # guided 29.5+s beats partial 14.75+s
+    # SAC: the unfinished guided run (last-40 mean 190) loses to both partial runs (~295).
+    assert poi.loc["SAC", "estimate"] == pytest.approx(2 / 3)
+    iqm_rows = aggregate[aggregate.statistic == "iqm"]
+    assert set(zip(iqm_rows.algorithm, iqm_rows.regime)) == {
+        ("COPOS", "full"), ("COPOS", "partial"), ("COPOS-guided", "guided"),
+        ("SAC", "partial"), ("SAC-guided", "guided")}
+    assert ((iqm_rows.ci_low <= iqm_rows.estimate) & (iqm_rows.estimate <= iqm_rows.ci_high)).all()
+    assert "min-max per task" in text
+
+
+def test_unfinished_runs_flagged(report):
+    text = report.read_text()
+    assert "1 unfinished" in text
+    assert "guided9" in text  # listed in the runs section
+    table = pd.read_csv(report.parent / "tables.csv")
+    cell = table[(table.task == "Hopper") & (table.algorithm == "SAC-guided")].iloc[0]
+    assert (cell["n_seeds"], cell["n_unfinished"]) == (3, 1)
+
+
+def test_deterministic(tree, report):
+    names = ("report.md", "tables.csv", "aggregate.csv", "figures/Hopper.png",
+             "figures/Hopper.pdf")
+    before = {name: (report.parent / name).read_bytes() for name in names}
+    again = build_report([tree], report.parent, n_boot=200, seed=3)
+    for name in names:
+        assert (again.parent / name).read_bytes() == before[name], name
+
+
+# --------------------------------------------------------------------------- errors
+def test_corrupt_config_names_the_file(tmp_path):
+    run = make_run(tmp_path, "bad", ROCK, "copos", "guided", 0, returns=np.arange(5.0))
+    (run / "config.json").write_text("{not json")
+    with pytest.raises(ValueError, match=r"bad.config\.json"):
+        build_report([tmp_path], tmp_path / "out")
+    (run / "config.json").write_text(json.dumps({"task": ROCK, "algo": "copos"}))
+    with pytest.raises(ValueError, match=r"config\.json.*missing key"):
+        load_runs([tmp_path])
+
+
+def test_corrupt_episodes_names_the_file(tmp_path):
+    run = make_run(tmp_path, "bad", HOPPER, "sac", "partial", 0, returns=np.arange(5.0))
+    (run / "episodes.csv").write_text("step,return,discounted_return\n100,abc,1.0\n")
+    with pytest.raises(ValueError, match=r"episodes\.csv"):
+        load_runs([tmp_path])
+    (run / "episodes.csv").write_text("")
+    with pytest.raises(ValueError, match=r"episodes\.csv"):
+        load_runs([tmp_path])
+
+
+def test_no_runs_found(tmp_path):
+    (tmp_path / "empty" / "deeper").mkdir(parents=True)
+    (tmp_path / "empty" / "config.json").write_text("{}")  # config alone is not a run
+    with pytest.raises(ValueError, match="no run folder"):
+        build_report([tmp_path / "empty"], tmp_path / "out")
+    with pytest.raises(ValueError, match="does not exist"):
+        build_report([tmp_path / "missing"], tmp_path / "out")
