@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import quad
-from scipy.special import log_softmax, logsumexp, softmax
+from scipy.special import log_softmax, softmax
 
 from guided_rl.algos.copos.dual import (
     DiscreteDualInputs,
@@ -154,7 +154,7 @@ def test_negative_omega_occurs_for_gaussian():
 # --------------------------------------------------------------------------- item 4
 def test_kl_only_step_is_a_natural_gradient_step():
     eps = 1e-3
-    phi, theta, w, inp = _softmax_problem(7, scale=1.0)
+    _, theta, w, inp = _softmax_problem(7, scale=1.0)
     sol = solve_dual("discrete", inp, eps, None, safe=True)
     assert sol.omega == 0.0
     theta_new = (sol.eta * theta + w) / (sol.eta + sol.omega)
@@ -177,7 +177,7 @@ def test_gaussian_dual_against_quadrature_and_stable_form():
         c = eta + omega
         closed = gaussian_log_partition(eta, omega, inp)
         for s in range(3):
-            def integrand(a, s=s):
+            def integrand(a, s=s, eta=eta, c=c):
                 log_old = -0.5 * p[0] * (a - m[s, 0]) ** 2 + 0.5 * math.log(p[0] / (2 * math.pi))
                 q = -0.5 * w_p[0] * a**2 + u[s, 0] * a
                 return math.exp((eta * log_old + q) / c)

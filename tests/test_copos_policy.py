@@ -59,7 +59,7 @@ def test_split_and_flat_order(space):
     pol = _policy(space)
     n = pol.n_beta + pol.n_theta
     w = th.arange(n, dtype=th.float64)
-    w_beta, w_theta = pol.split(w)
+    _, w_theta = pol.split(w)
     assert w_theta.numel() == pol.n_theta
     np.testing.assert_array_equal(w_theta.numpy(), np.arange(n - pol.n_theta, n))
     parts = pol.split_theta(w_theta)

@@ -7,4 +7,4 @@
 from guided_rl.algos.copos.copos import COPOS, MODES
 from guided_rl.algos.copos.policies import CompatiblePolicy, MlpPolicy
 
-__all__ = ["COPOS", "CompatiblePolicy", "MlpPolicy", "MODES"]
+__all__ = ["COPOS", "MODES", "CompatiblePolicy", "MlpPolicy"]

@@ -15,7 +15,7 @@ import math
 import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, Self, TypeVar
 
 import numpy as np
 import torch as th
@@ -268,14 +268,14 @@ class COPOS(TRPO):
             self.resolved_entropy_bound = None if spec is None else float(spec)
 
     def learn(
-        self: SelfCOPOS,
+        self,
         total_timesteps: int,
         callback: MaybeCallback = None,
         log_interval: int = 1,
         tb_log_name: str = "COPOS",
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
-    ) -> SelfCOPOS:
+    ) -> Self:
         """Train; resolves ``entropy_bound='auto'`` from ``total_timesteps`` first (spec §6,
         pitfall 9). With ``reset_num_timesteps=False`` an already resolved β is kept, so the
         entropy schedule continues past the planned budget."""
@@ -409,7 +409,7 @@ class COPOS(TRPO):
         return losses
 
     # ------------------------------------------------------------------ train
-    def train(self) -> None:  # noqa: C901 - one iteration of spec §3, kept in one place
+    def train(self) -> None:
         """One COPOS iteration on the collected rollout buffer (spec §3 steps 3-11)."""
         policy = self.policy
         policy.set_training_mode(True)

@@ -24,20 +24,20 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
-from scipy.special import logsumexp, softmax
+from scipy.special import logsumexp
 
 __all__ = [
+    "BARRIER",
     "DiscreteDualInputs",
-    "GaussianDualInputs",
     "DualSolution",
+    "GaussianDualInputs",
     "discrete_dual",
     "discrete_pi_star",
+    "gaussian_candidate_valid",
     "gaussian_dual",
     "gaussian_log_partition",
     "gaussian_pi_star",
-    "gaussian_candidate_valid",
     "solve_dual",
-    "BARRIER",
 ]
 
 LOG_2PI = math.log(2.0 * math.pi)
@@ -154,10 +154,11 @@ def gaussian_candidate_valid(eta: float, omega: float, inp: GaussianDualInputs) 
     prec_new = (eta * inp.p + inp.w_p) / c
     if not np.all((prec_new > PREC_RANGE[0]) & (prec_new < PREC_RANGE[1])):
         return False
-    if inp.ktprec is not None and inp.W is not None:
-        if not np.all(np.abs((eta * inp.ktprec + inp.W) / c) <= KTPREC_MAX):
-            return False
-    return True
+    return not (
+        inp.ktprec is not None
+        and inp.W is not None
+        and not np.all(np.abs((eta * inp.ktprec + inp.W) / c) <= KTPREC_MAX)
+    )
 
 
 def gaussian_pi_star(eta: float, omega: float, inp: GaussianDualInputs) -> tuple[np.ndarray, np.ndarray]:
@@ -323,11 +324,11 @@ def solve_dual(
                 return 1e11 * (x[0] + om) - (x[0] * p + wp)
 
             if fix_omega:
-                jac_lo = lambda x: (p - 1e-9).reshape(n, 1)  # noqa: E731
-                jac_hi = lambda x: (1e11 - p).reshape(n, 1)  # noqa: E731
+                jac_lo = lambda x: (p - 1e-9).reshape(n, 1)
+                jac_hi = lambda x: (1e11 - p).reshape(n, 1)
             else:
-                jac_lo = lambda x: np.stack([p - 1e-9, np.full(n, -1e-9)], axis=1)  # noqa: E731
-                jac_hi = lambda x: np.stack([1e11 - p, np.full(n, 1e11)], axis=1)  # noqa: E731
+                jac_lo = lambda x: np.stack([p - 1e-9, np.full(n, -1e-9)], axis=1)
+                jac_hi = lambda x: np.stack([1e11 - p, np.full(n, 1e11)], axis=1)
             constraints += [{"type": "ineq", "fun": lam_lo, "jac": jac_lo},
                             {"type": "ineq", "fun": lam_hi, "jac": jac_hi}]
 

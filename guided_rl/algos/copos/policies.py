@@ -35,12 +35,12 @@ from torch.func import functional_call, jvp
 __all__ = [
     "CompatiblePolicy",
     "MlpPolicy",
-    "normc_",
-    "categorical_kl",
     "categorical_entropy",
-    "gaussian_kl",
+    "categorical_kl",
     "gaussian_entropy",
+    "gaussian_kl",
     "gaussian_log_prob",
+    "normc_",
 ]
 
 LOG_2PI = math.log(2.0 * math.pi)

@@ -10,7 +10,7 @@ from typing import Any
 
 import torch as th
 
-__all__ = ["EtaSearchResult", "eta_search", "conjugate_gradient"]
+__all__ = ["EtaSearchResult", "conjugate_gradient", "eta_search"]
 
 
 @dataclass
