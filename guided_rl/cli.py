@@ -45,6 +45,12 @@ def _add_train(sub) -> None:
                    help="guided SAC: step (thesis, default) or sample")
     p.add_argument("--history-length", type=int, dest="history_length",
                    help="frames per observation (default: the task's, 5 for most)")
+    p.add_argument("--checkpoint-interval", type=int, dest="checkpoint_interval",
+                   help="steps between checkpoints (default 50000)")
+    p.add_argument("--eval-interval", type=int, dest="eval_interval",
+                   help="steps between evaluations on the test view (default 100000)")
+    p.add_argument("--eval-episodes", type=int, dest="eval_episodes",
+                   help="episodes per evaluation and policy (default 5)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="algo_kwargs",
                    help="override an algorithm hyperparameter, e.g. --set n_steps=512")
     p.add_argument("--env-set", action="append", metavar="KEY=VALUE", dest="env_kwargs",
@@ -61,7 +67,8 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
     if args.config:
         data.update(TrainConfig.load(args.config).to_dict())
     for name in ("task", "algo", "regime", "steps", "seed", "n_envs", "schedule", "schedule_end",
-                 "replay_mixing", "history_length"):
+                 "replay_mixing", "history_length", "checkpoint_interval", "eval_interval",
+                 "eval_episodes"):
         value = getattr(args, name)
         if value is not None:
             data[name] = value

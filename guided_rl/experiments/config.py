@@ -59,6 +59,12 @@ class TrainConfig:
     """Options passed to ``gym.make(task, **env_kwargs)``."""
     progress_interval: int = 5000
     """Off-policy: environment steps between two rows of progress.csv."""
+    checkpoint_interval: int = 50_000
+    """Environment steps between two checkpoints (taken at iteration boundaries)."""
+    eval_interval: int = 100_000
+    """Environment steps between two evaluations on the test view (``eval.csv``)."""
+    eval_episodes: int = 5
+    """Episodes per evaluation, for the deterministic and for the stochastic policy each."""
     threads: int = 1
     """torch threads (1: one core per run, and reproducible)."""
     progress_bar: bool = False
@@ -84,7 +90,8 @@ class TrainConfig:
                 f"unknown regime {self.regime!r}{_suggest(self.regime, REGIMES)}; "
                 f"expected one of {REGIMES}"
             )
-        for name in ("steps", "n_envs", "threads", "progress_interval"):
+        for name in ("steps", "n_envs", "threads", "progress_interval", "checkpoint_interval",
+                     "eval_interval", "eval_episodes"):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -119,6 +126,14 @@ class TrainConfig:
     # ------------------------------------------------------------------ (de)serialisation
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    # Fields that change how a run is shown or checkpointed, not what it computes.
+    PRESENTATION = ("progress_bar",)
+
+    def differences(self, other: "TrainConfig") -> list[str]:
+        """Names of the fields (other than presentation ones) where ``other`` differs."""
+        mine, theirs = self.to_dict(), other.to_dict()
+        return [k for k in mine if k not in self.PRESENTATION and mine[k] != theirs[k]]
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":

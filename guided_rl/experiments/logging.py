@@ -21,18 +21,28 @@ PROGRESS_FIELDS = ("step", "iteration", "p_full", "full_share", "entropy", "last
                    "last40_discounted_return")
 
 
-class _CsvLog:
-    def __init__(self, path: Path, fields: tuple[str, ...]):
+class CsvLog:
+    """A CSV file written row by row and flushed at once; ``resume`` appends to it."""
+
+    def __init__(self, path: Path, fields: tuple[str, ...], resume: bool = False):
         self.path = path
         self.fields = fields
-        self._file = open(path, "w", newline="")
-        self._writer = csv.writer(self._file)
-        self._writer.writerow(fields)
-        self._file.flush()
+        self.rows = 0
+        if resume:
+            with open(path, newline="") as f:
+                self.rows = sum(1 for _ in f) - 1
+            self._file = open(path, "a", newline="")
+            self._writer = csv.writer(self._file, lineterminator="\n")
+        else:
+            self._file = open(path, "w", newline="")
+            self._writer = csv.writer(self._file, lineterminator="\n")
+            self._writer.writerow(fields)
+            self._file.flush()
 
     def write(self, row: dict) -> None:
         self._writer.writerow([row[f] for f in self.fields])
         self._file.flush()
+        self.rows += 1
 
     def close(self) -> None:
         self._file.close()
@@ -71,17 +81,41 @@ class RunLogger(BaseCallback):
         self.progress_interval = progress_interval
         self.returns: list[float] = []
         self.discounted_returns: list[float] = []
+        self._resume_state: dict | None = None
+
+    def get_state(self) -> dict:
+        """Running sums of the unfinished episodes and the row counts (for checkpoints)."""
+        return {
+            "ret": self._ret.copy(), "disc": self._disc.copy(), "discount": self._discount.copy(),
+            "len": self._len.copy(), "next_progress": self._next_progress,
+            "rows": {"episodes.csv": self._episodes.rows, "progress.csv": self._progress.rows},
+        }
+
+    def resume_from(self, state: dict) -> None:
+        """Continue the logs of a checkpointed run (the CSVs are already truncated to it)."""
+        self._resume_state = state
 
     def _on_training_start(self) -> None:
         n = self.training_env.num_envs
-        self._ret = np.zeros(n)
-        self._disc = np.zeros(n)
-        self._discount = np.ones(n)
-        self._len = np.zeros(n, dtype=int)
-        self._episodes = _CsvLog(self.run_dir / "episodes.csv", EPISODE_FIELDS)
-        self._progress = _CsvLog(self.run_dir / "progress.csv", PROGRESS_FIELDS)
         self.on_policy = isinstance(self.model, OnPolicyAlgorithm)
-        self._next_progress = self.progress_interval
+        state = self._resume_state
+        resume = state is not None
+        self._episodes = CsvLog(self.run_dir / "episodes.csv", EPISODE_FIELDS, resume)
+        self._progress = CsvLog(self.run_dir / "progress.csv", PROGRESS_FIELDS, resume)
+        if resume:
+            self._ret, self._disc = state["ret"].copy(), state["disc"].copy()
+            self._discount, self._len = state["discount"].copy(), state["len"].copy()
+            self._next_progress = state["next_progress"]
+            with open(self._episodes.path, newline="") as f:
+                rows = list(csv.DictReader(f))
+            self.returns = [float(r["return"]) for r in rows]
+            self.discounted_returns = [float(r["discounted_return"]) for r in rows]
+        else:
+            self._ret = np.zeros(n)
+            self._disc = np.zeros(n)
+            self._discount = np.ones(n)
+            self._len = np.zeros(n, dtype=int)
+            self._next_progress = self.progress_interval
 
     def _on_step(self) -> bool:
         rewards = np.asarray(self.locals["rewards"], dtype=float)

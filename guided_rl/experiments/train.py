@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import copy
+import io
 import json
+import pickle
 import platform
 import sys
 import time
@@ -12,6 +15,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor
@@ -19,7 +23,17 @@ from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_kwargs
+from guided_rl.experiments.checkpoint import (
+    CHECKPOINT_NAME,
+    Checkpointer,
+    ReplayableEnv,
+    read_checkpoint,
+    restore_env_state,
+    restore_rng_state,
+    truncate_csv,
+)
 from guided_rl.experiments.config import TrainConfig
+from guided_rl.experiments.evaluation import PeriodicEvaluation
 from guided_rl.experiments.logging import RunLogger, last40
 from guided_rl.experiments.tasks import task_defaults
 from guided_rl.guidance.buffer import GuidedReplayBuffer
@@ -41,7 +55,7 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
 
 def make_env(config: TrainConfig, mode: str, record_transitions: bool = False) -> gym.Env:
     """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time)."""
-    env = gym.make(config.task, **config.env_kwargs)
+    env = ReplayableEnv(gym.make(config.task, **config.env_kwargs))
     env = HistoryObservation(env, mode=mode, record_transitions=record_transitions,
                              **history_options(config))
     return Monitor(env)
@@ -81,7 +95,7 @@ def build(config: TrainConfig):
         raise ValueError(f"sac needs a continuous (Box) action space; {config.task} has {action_space}")
     cls, kwargs = algorithm_kwargs(
         config.algo, task_defaults(config.task), isinstance(action_space, spaces.Discrete),
-        dict(config.algo_kwargs),
+        copy.deepcopy(config.algo_kwargs),  # SB3 adds keys to nested policy_kwargs in place
     )
     if record:
         kwargs["replay_buffer_class"] = GuidedReplayBuffer
@@ -127,51 +141,123 @@ def system_info() -> dict[str, Any]:
     }
 
 
+RUN_FILES = ("config.json", "episodes.csv", "progress.csv", "eval.csv", "model.zip",
+             "summary.json", CHECKPOINT_NAME)
+
+
+def run_state(out: str | Path) -> str:
+    """``"new"``, ``"finished"`` (has summary.json), ``"resumable"`` (has a checkpoint) or
+    ``"started"`` (began but was killed before its first checkpoint)."""
+    out = Path(out)
+    if (out / "summary.json").exists():
+        return "finished"
+    if (out / CHECKPOINT_NAME).exists():
+        return "resumable"
+    if (out / "config.json").exists():
+        return "started"
+    return "new"
+
+
+def _check_same_config(config: TrainConfig, out: Path) -> None:
+    saved = TrainConfig.load(out / "config.json")
+    diff = config.differences(saved)
+    if diff:
+        details = ", ".join(f"{k}: folder has {getattr(saved, k)!r}, asked {getattr(config, k)!r}"
+                            for k in diff)
+        raise ValueError(f"{out} holds a run with a different config ({details}); "
+                         "choose another --out")
+
+
 def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -> dict[str, Any]:
     """Train one run into the folder ``out`` and return its summary.
 
     The folder receives ``config.json`` (the config, the resolved algorithm keywords, the command
-    and system info), ``episodes.csv``, ``progress.csv``, ``model.zip`` and, once training has
-    finished, ``summary.json``.
+    and system info), ``episodes.csv``, ``progress.csv``, ``eval.csv``, periodic checkpoints,
+    ``model.zip`` and, once training has finished, ``summary.json``.
+
+    An unfinished run in ``out`` with the same config resumes from its last checkpoint (rows
+    logged after it are written again, identically); a finished run is returned untouched; a
+    run with another config is an error.
     """
     out = Path(out)
-    if (out / "summary.json").exists():
-        raise ValueError(f"{out} already holds a finished run (summary.json); choose another --out")
+    state = run_state(out)
+    if state != "new":
+        _check_same_config(config, out)
+    if state == "finished":
+        return json.loads((out / "summary.json").read_text())
+    checkpoint = read_checkpoint(out / CHECKPOINT_NAME) if state == "resumable" else None
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
     set_random_seed(config.seed)
 
     venv, model, guidance, p_full, kwargs = build(config)
-    record = config.to_dict()
-    record["_meta"] = {
-        "algorithm_kwargs": _jsonable(kwargs),
-        "history": history_options(config),
-        "schedule": repr(guidance.schedule) if guidance else None,
-        "command": argv,
-        "system": system_info(),
-        "copos_mode": getattr(model, "mode", None),
-    }
-    (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
+    if checkpoint is None:
+        for name in RUN_FILES:  # a run killed before its first checkpoint starts afresh
+            (out / name).unlink(missing_ok=True)
+        record = config.to_dict()
+        record["_meta"] = {
+            "algorithm_kwargs": _jsonable(kwargs),
+            "history": history_options(config),
+            "schedule": repr(guidance.schedule) if guidance else None,
+            "command": argv,
+            "system": system_info(),
+            "copos_mode": getattr(model, "mode", None),
+        }
+        (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
 
     logger = RunLogger(out, p_full, config.report_gamma, config.progress_interval)
-    callbacks = [guidance, logger] if guidance else [logger]
+    evaluation = PeriodicEvaluation(out, lambda: make_test_env(config), config.eval_interval,
+                                    config.eval_episodes, config.seed, config.report_gamma)
+    checkpointer = Checkpointer(out / CHECKPOINT_NAME, config.checkpoint_interval,
+                                config.to_dict(), {"logger": logger, "evaluation": evaluation})
+    if checkpoint is not None:
+        model = _resume(model, venv, checkpoint, out, logger, evaluation, checkpointer)
+    callbacks = [evaluation, checkpointer, *([guidance] if guidance else []), logger]
+    remaining = config.steps - model.num_timesteps
     start = time.perf_counter()
-    model.learn(total_timesteps=config.steps, callback=callbacks, progress_bar=config.progress_bar)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=config.progress_bar,
+                    reset_num_timesteps=checkpoint is None)
     wall = time.perf_counter() - start
     model.save(out / "model.zip")
     venv.close()
-
+    episodes = pd.read_csv(out / "episodes.csv")
     summary = {
         "task": config.task,
         "algo": config.algo,
         "regime": config.regime,
         "seed": config.seed,
         "steps": int(model.num_timesteps),
-        "episodes": len(logger.returns),
-        "last40_return": last40(logger.returns),
-        "last40_discounted_return": last40(logger.discounted_returns),
+        "episodes": len(episodes),
+        "last40_return": last40(episodes["return"].tolist()),
+        "last40_discounted_return": last40(episodes["discounted_return"].tolist()),
+        "resumed_from_step": None if checkpoint is None else checkpoint["num_timesteps"],
         "wall_time_s": round(wall, 2),
-        "steps_per_s": round(model.num_timesteps / wall, 1) if wall > 0 else None,
+        "steps_per_s": round(remaining / wall, 1) if wall > 0 and remaining > 0 else None,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    # Written last and atomically: its presence marks the run finished.
+    tmp = out / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    tmp.replace(out / "summary.json")
+    (out / CHECKPOINT_NAME).unlink(missing_ok=True)
     return summary
+
+
+def _resume(model, venv, checkpoint, out: Path, logger, evaluation, checkpointer):
+    """Load a checkpoint into freshly built objects."""
+    for name, rows in checkpoint["rows"].items():
+        truncate_csv(out / name, rows)
+    # force_reset=False keeps the pending observation: the restored envs continue from it.
+    model = type(model).load(io.BytesIO(checkpoint["model"]), env=venv, device="cpu",
+                             force_reset=False)
+    if checkpoint["replay_buffer"] is not None:
+        model.replay_buffer = pickle.loads(checkpoint["replay_buffer"])
+    if len(checkpoint["envs"]) != venv.num_envs:
+        raise ValueError(f"checkpoint has {len(checkpoint['envs'])} envs, the config {venv.num_envs}")
+    for env, state in zip(venv.envs, checkpoint["envs"]):
+        restore_env_state(env, state)
+    logger.resume_from(checkpoint["callbacks"]["logger"])
+    evaluation.resume_from(checkpoint["callbacks"]["evaluation"])
+    checkpointer.next_checkpoint = checkpoint["next_checkpoint"]
+    restore_rng_state(model, checkpoint["rng"])
+    return model

@@ -86,9 +86,11 @@ class GuidanceCallback(BaseCallback):
             env.env_method("set_record_transitions", True)
             env.env_method("set_mode", "mixed")
             self._set_off_policy_p_full()
-            # The pending observation was drawn before the callback knew the schedule.
-            self.model._last_obs = np.stack(env.env_method("render_observation", None))
-            self.model._last_original_obs = self.model._last_obs
+            if self.model.num_timesteps == 0:
+                # The first observation was drawn before the callback knew the schedule (a
+                # resumed run's pending observation was drawn under it already).
+                self.model._last_obs = np.stack(env.env_method("render_observation", None))
+                self.model._last_original_obs = self.model._last_obs
         else:
             raise ValueError(
                 f"GuidanceCallback supports on- and off-policy SB3 algorithms, got {type(self.model)}"

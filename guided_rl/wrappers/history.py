@@ -20,6 +20,7 @@ of its frames and all its flags are 0.
 
 from __future__ import annotations
 
+import copy
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -213,6 +214,18 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         flags = frames[:, 0] if self._flag_size else np.zeros(self.length, frames.dtype)
         views = np.concatenate([frames[:, self._view_slices[0]], frames[:, self._view_slices[1]]], 1)
         return flags, views, frames[:, self._action_slice]
+
+    _STATE = ("_histories", "_has_full", "_mode", "p_full", "_emitted", "_mode_rng",
+              "_full_samples", "_samples", "record_transitions")
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything a checkpoint needs to continue this wrapper exactly (copies)."""
+        return {name: copy.deepcopy(getattr(self, name)) for name in self._STATE}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Inverse of :meth:`get_state`."""
+        for name in self._STATE:
+            setattr(self, name, copy.deepcopy(state[name]))
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

@@ -1,0 +1,102 @@
+"""Periodic evaluation on the test view (partial, flag 0), logged to ``eval.csv``."""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+from typing import Callable
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from guided_rl.experiments.logging import CsvLog
+
+EVAL_FIELDS = ("step", "policy", "episodes", "mean_return", "std_return",
+               "mean_discounted_return", "mean_length")
+
+
+def evaluate(model, env: gym.Env, episodes: int, deterministic: bool, seed: int,
+             gamma: float = 0.95) -> dict[str, float]:
+    """Run ``episodes`` episodes of ``model`` on ``env`` (seeded ``seed``, ``seed + 1``, ...)."""
+    returns, discounted, lengths = [], [], []
+    for i in range(episodes):
+        obs, _ = env.reset(seed=seed + i)
+        done, ret, disc, discount, length = False, 0.0, 0.0, 1.0, 0
+        while not done:
+            action, _ = model.predict(obs, deterministic=deterministic)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            ret += float(reward)
+            disc += discount * float(reward)
+            discount *= gamma
+            length += 1
+            done = terminated or truncated
+        returns.append(ret)
+        discounted.append(disc)
+        lengths.append(length)
+    return {
+        "episodes": episodes,
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "mean_discounted_return": float(np.mean(discounted)),
+        "mean_length": float(np.mean(lengths)),
+    }
+
+
+class PeriodicEvaluation(BaseCallback):
+    """Every ``interval`` steps (at an iteration boundary), evaluate deterministic and stochastic.
+
+    The evaluation leaves the training RNGs as it found them, so a run with evaluation trains
+    exactly like one without, and a resumed run evaluates at the same points.
+    """
+
+    def __init__(self, run_dir: Path, make_env: Callable[[], gym.Env], interval: int,
+                 episodes: int, seed: int, gamma: float = 0.95):
+        super().__init__()
+        self.run_dir = Path(run_dir)
+        self.make_env = make_env
+        self.interval = interval
+        self.episodes = episodes
+        self.seed = seed
+        self.gamma = gamma
+        self.next_eval = interval
+        self._resume: dict | None = None
+        self._env: gym.Env | None = None
+
+    def get_state(self) -> dict:
+        return {"next_eval": self.next_eval, "rows": {"eval.csv": self._log.rows}}
+
+    def resume_from(self, state: dict) -> None:
+        self._resume = state
+
+    def _on_training_start(self) -> None:
+        resume = self._resume is not None
+        if resume:
+            self.next_eval = self._resume["next_eval"]
+        self._log = CsvLog(self.run_dir / "eval.csv", EVAL_FIELDS, resume)
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps < self.next_eval:
+            return
+        self.next_eval += self.interval
+        if self._env is None:
+            self._env = self.make_env()
+        saved = torch.get_rng_state(), np.random.get_state(), random.getstate()
+        # Each evaluation sees the same fixed episodes: seeds depend on the run seed only.
+        for policy, deterministic in (("deterministic", True), ("stochastic", False)):
+            result = evaluate(self.model, self._env, self.episodes, deterministic,
+                              seed=10_000 + 1000 * self.seed, gamma=self.gamma)
+            self._log.write({"step": self.num_timesteps, "policy": policy, **result})
+            self.logger.record(f"eval/{policy}_return", result["mean_return"])
+        torch.set_rng_state(saved[0])
+        np.random.set_state(saved[1])
+        random.setstate(saved[2])
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_training_end(self) -> None:
+        self._log.close()
+        if self._env is not None:
+            self._env.close()
