@@ -82,6 +82,13 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         if required not in data:
             raise ValueError(f"--{required} is required (or give it in --config)")
     config = TrainConfig.from_dict(data)
+    from guided_rl.experiments.train import run_state
+
+    state = run_state(args.out)
+    if state == "finished":
+        print(f"grl train: {args.out} already finished; nothing to do", file=sys.stderr)
+    elif state == "resumable":
+        print(f"grl train: resuming {args.out} from its last checkpoint", file=sys.stderr)
     summary = train(config, args.out, argv=["grl", *argv])
     print(json.dumps(summary, indent=2))
     return 0

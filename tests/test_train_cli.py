@@ -112,12 +112,3 @@ def test_config_typo_is_named(tmp_path, capsys):
     cfg.write_text(json.dumps({"task": "guided_rl/RockSample-4-4-v0", "algo": "trpo", "sede": 1}))
     assert main(["train", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
     assert "unknown config key 'sede' (did you mean 'seed'?)" in capsys.readouterr().err
-
-
-def test_finished_run_is_never_overwritten(tmp_path, capsys):
-    out = train(tmp_path, "done", "guided_rl/RockSample-4-4-v0", "trpo", steps=128)
-    before = (out / "episodes.csv").read_text()
-    rc = main(["train", "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "128",
-               "--out", str(out), *TINY["trpo"]])
-    assert rc == 2 and "finished run" in capsys.readouterr().err
-    assert (out / "episodes.csv").read_text() == before

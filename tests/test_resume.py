@@ -1,0 +1,105 @@
+"""Kill-and-resume: a run killed with SIGKILL and resumed logs exactly what an uninterrupted
+run logs (single thread, same seed)."""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from guided_rl.cli import main
+from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
+
+RUNS = {
+    "on-policy": ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guided",
+                  "--steps", "5000", "--set", "n_steps=250", "--checkpoint-interval", "750",
+                  "--eval-interval", "1000", "--eval-episodes", "2"],
+    "off-policy": ["--task", "guided_rl/Hopper-POMDP-v0", "--algo", "sac", "--regime", "guided",
+                   "--steps", "2500", "--set", "learning_starts=200", "--set", "batch_size=32",
+                   "--set", 'policy_kwargs={"net_arch": [16, 16]}', "--checkpoint-interval", "600",
+                   "--eval-interval", "1000", "--eval-episodes", "1"],
+}
+LOGS = ("episodes.csv", "progress.csv", "eval.csv")
+
+
+def grl(argv, out):
+    return [sys.executable, "-m", "guided_rl.cli", "train", *argv, "--no-progress", "--out", str(out)]
+
+
+@pytest.mark.parametrize("kind", sorted(RUNS))
+def test_killed_run_resumes_to_identical_logs(tmp_path, kind):
+    argv = RUNS[kind]
+    reference, killed = tmp_path / "reference", tmp_path / "killed"
+    subprocess.run(grl(argv, reference), check=True, capture_output=True)
+
+    proc = subprocess.Popen(grl(argv, killed), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while not (killed / CHECKPOINT_NAME).exists():
+        assert proc.poll() is None, "the run ended before its first checkpoint"
+        assert time.time() < deadline
+        time.sleep(0.02)
+    time.sleep(random.Random(kind).uniform(0.0, 1.0))  # a random point after a checkpoint
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "summary.json").exists(), "killed too late: the run had finished"
+
+    result = subprocess.run(grl(argv, killed), check=True, capture_output=True, text=True)
+    summary = json.loads((killed / "summary.json").read_text())
+    assert summary["resumed_from_step"] > 0, result.stdout
+    for name in LOGS:
+        assert (killed / name).read_text() == (reference / name).read_text(), name
+    assert not (killed / CHECKPOINT_NAME).exists()  # a finished run keeps no checkpoint
+
+
+ARGS = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--set", "n_steps=128",
+        "--checkpoint-interval", "256", "--no-progress"]
+
+
+def test_finished_run_is_never_rerun(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", *ARGS, "--steps", "512", "--out", str(out)]) == 0
+    before = {n: (out / n).read_bytes() for n in ("episodes.csv", "summary.json", "model.zip")}
+    assert main(["train", *ARGS, "--steps", "512", "--out", str(out)]) == 0
+    assert "already finished" in capsys.readouterr().err
+    assert {n: (out / n).read_bytes() for n in before} == before
+
+
+def _interrupted_run(tmp_path):
+    """A run folder as a kill after its first checkpoint leaves it."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen(grl([*ARGS[:-1], "--steps", "200000"], out),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    while not (out / CHECKPOINT_NAME).exists():
+        assert proc.poll() is None
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    return out
+
+
+def test_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):
+    out = _interrupted_run(tmp_path)
+    data = bytearray((out / CHECKPOINT_NAME).read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (out / CHECKPOINT_NAME).write_bytes(bytes(data))
+    episodes = (out / "episodes.csv").read_bytes()
+    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
+    assert "corrupt" in capsys.readouterr().err
+    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
+
+    (out / CHECKPOINT_NAME).write_bytes(b"GRL-CHECKPOINT-1\nabc")  # half-written
+    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
+    assert "corrupt or half-written" in capsys.readouterr().err
+
+
+def test_folder_from_another_config_is_refused(tmp_path, capsys):
+    out = _interrupted_run(tmp_path)
+    before = (out / "episodes.csv").read_bytes()
+    assert main(["train", *ARGS, "--steps", "200000", "--seed", "7", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "different config" in err and "seed" in err
+    assert (out / "episodes.csv").read_bytes() == before
