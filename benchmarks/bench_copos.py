@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import time
+import warnings
 
 import gymnasium as gym
 import torch as th
@@ -64,6 +65,7 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = fair on a shared machine)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
+    warnings.filterwarnings("ignore", message=".*mini-batch size.*")  # 2000 % 64 != 0 in TRPO
     _, name = make_env(args.seed)
     print(f"env: {name}; n_steps={args.n_steps}; iterations={args.iterations}; torch threads={args.threads}")
     rates = {}
