@@ -94,6 +94,91 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _add_sweep(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="run tasks x algorithms x regimes x seeds, locally or on Ray",
+        description="Run a preset (or a grid given by flags). Rerunning skips finished runs and "
+                    "resumes unfinished ones.",
+    )
+    p.add_argument("--preset", help="a thesis experiment (see `grl presets`)")
+    p.add_argument("--task", action="append", dest="tasks", help="task id (repeatable); with "
+                   "--preset: only these of its tasks")
+    p.add_argument("--algo", action="append", dest="algos", help="algorithm (repeatable)")
+    p.add_argument("--regime", action="append", dest="regimes", help="regime (repeatable)")
+    p.add_argument("--seeds", type=int, help="seeds per cell (preset default: the thesis's)")
+    p.add_argument("--seed-start", type=int, default=0, dest="seed_start")
+    p.add_argument("--steps", type=int, help="budget per run (without --preset; required then)")
+    p.add_argument("--steps-scale", type=float, default=1.0, dest="steps_scale",
+                   help="scale every preset budget, e.g. 0.1 for a laptop run")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="algo_kwargs",
+                   help="override an algorithm hyperparameter in every run")
+    p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
+    p.add_argument("--backend", default="local", help="local (default) or ray")
+    p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and stop")
+    p.add_argument("--out", required=True, help="folder of the sweep")
+
+
+def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.presets import get_preset
+    from guided_rl.experiments.sweep import plan, run_sweep
+
+    overrides: dict[str, Any] = {}
+    if args.algo_kwargs:
+        overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
+    if args.preset:
+        if args.steps is not None:
+            raise ValueError("use --steps-scale with --preset (budgets come from the preset)")
+        configs = get_preset(args.preset).runs(
+            seeds=args.seeds, steps_scale=args.steps_scale, seed_start=args.seed_start,
+            tasks=args.tasks, algos=args.algos, regimes=args.regimes, **overrides)
+    else:
+        if not (args.tasks and args.algos and args.steps):
+            raise ValueError("without --preset, give --task, --algo and --steps")
+        configs = [
+            TrainConfig(task=t, algo=a, regime=r, steps=args.steps, seed=s, **overrides)
+            for t in args.tasks for a in args.algos for r in (args.regimes or ["guided"])
+            for s in range(args.seed_start, args.seed_start + (args.seeds or 1))
+        ]
+    if args.dry_run:
+        for run in plan(configs, Path(args.out)):
+            print(f"{run.name}  steps={run.config.steps}  -> {run.out}")
+        return 0
+    status = run_sweep(configs, args.out, workers=args.workers, backend=args.backend,
+                       address=args.address)
+    return 0 if all(s == "finished" for s in status.values()) else 1
+
+
+def _presets(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.presets import PRESETS
+
+    for preset in PRESETS.values():
+        runs = preset.runs()
+        total_steps = sum(c.steps for c in runs)
+        print(f"{preset.name:<10} {len(runs):>5} runs, {total_steps / 1e9:.2f}G steps  "
+              f"{preset.description}")
+    return 0
+
+
+def _add_report(sub) -> None:
+    p = sub.add_parser("report", help="tables, curves and statistics from run folders",
+                       description="Per-task tables next to the thesis's values, learning and "
+                                   "entropy curves, aggregate statistics, a Markdown report.")
+    p.add_argument("runs", nargs="+", help="run folders or folders containing runs")
+    p.add_argument("--out", required=True, help="folder for the report")
+    p.add_argument("--n-boot", type=int, default=2000, dest="n_boot", help="bootstrap samples")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+
+
+def _report(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.analysis.report import build_report
+
+    path = build_report(args.runs, args.out, n_boot=args.n_boot, seed=args.seed)
+    print(f"grl report: wrote {path}")
+    return 0
+
+
 def _tasks(args: argparse.Namespace, argv: list[str]) -> int:
     import guided_rl
 
@@ -115,7 +200,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_train(sub)
+    _add_sweep(sub)
+    _add_report(sub)
     sub.add_parser("tasks", help="list the registered guided_rl tasks")
+    sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
     demo = sub.add_parser("demo", help="a short guided-vs-partial comparison on RockSample(4,4)")
     demo.add_argument("--steps", type=int, default=150_000, help="budget per run")
     demo.add_argument("--seed", type=int, default=0)
@@ -123,7 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-COMMANDS = {"train": _train, "tasks": _tasks, "demo": _demo}
+COMMANDS = {"train": _train, "sweep": _sweep, "report": _report, "tasks": _tasks,
+            "presets": _presets, "demo": _demo}
 
 
 def main(argv: list[str] | None = None) -> int:

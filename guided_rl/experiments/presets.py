@@ -1,0 +1,120 @@
+"""Every experiment of the thesis's chapter 4 as a preset (budgets and seeds of section 4.2).
+
+A preset expands into runs: task x (algorithm, regime) x seed. The thesis's published values
+live in ``guided_rl/data/thesis_results.csv``; ``grl report`` prints them next to ours.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from guided_rl.experiments.config import TrainConfig
+
+MUJOCO = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One column of a thesis table: an algorithm trained in one regime."""
+
+    algo: str
+    regime: str
+    seeds: int = 50
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One experiment: tasks with their budgets, the cells, task options."""
+
+    name: str
+    description: str
+    budgets: dict[str, int]
+    """Task id -> training steps (section 4.2)."""
+    cells: tuple[Cell, ...]
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def runs(self, seeds: int | None = None, steps_scale: float = 1.0, seed_start: int = 0,
+             tasks: list[str] | None = None, algos: list[str] | None = None,
+             regimes: list[str] | None = None, **overrides: Any) -> list[TrainConfig]:
+        """The preset's run configs; ``seeds`` replaces every cell's seed count."""
+        if not (math.isfinite(steps_scale) and steps_scale > 0):
+            raise ValueError(f"--steps-scale must be a positive number, got {steps_scale}")
+        configs = []
+        for task, budget in self.budgets.items():
+            if tasks and task not in tasks and short_name(task) not in tasks:
+                continue
+            for cell in self.cells:
+                if (algos and cell.algo not in algos) or (regimes and cell.regime not in regimes):
+                    continue
+                for seed in range(seed_start, seed_start + (cell.seeds if seeds is None else seeds)):
+                    configs.append(TrainConfig(
+                        task=task, algo=cell.algo, regime=cell.regime,
+                        steps=max(1, int(round(budget * steps_scale))), seed=seed,
+                        env_kwargs=dict(self.env_kwargs), **overrides,
+                    ))
+        if not configs:
+            raise ValueError(f"the filters select no run of preset {self.name!r}")
+        return configs
+
+
+def short_name(task: str) -> str:
+    """``guided_rl/RockSample-4-4-v0`` -> ``RockSample-4-4`` (folder names)."""
+    name = task.split("/", 1)[-1]
+    return name[:-3] if name.endswith("-v0") else name
+
+
+def _cells(full: tuple[str, ...], partial: tuple[str, ...], guided: tuple[str, ...],
+           seeds: dict[str, int] | None = None) -> tuple[Cell, ...]:
+    seeds = seeds or {}
+    return tuple(
+        [Cell(a, "full", seeds.get(a, 50)) for a in full]
+        + [Cell(a, "partial", seeds.get(a, 50)) for a in partial]
+        + [Cell(a, "guided", seeds.get(a, 50)) for a in guided]
+    )
+
+
+PRESETS: dict[str, Preset] = {
+    p.name: p
+    for p in (
+        Preset(
+            "table4.4",
+            "LunarLander-POMDP, full and partial: COPOS, COPOS-guided, PPO, SAC (20 seeds), TRPO; 5M steps",
+            {"guided_rl/LunarLander-POMDP-v0": 5_000_000},
+            _cells(("copos", "ppo", "sac", "trpo"), ("copos", "ppo", "sac", "trpo"), ("copos",),
+                   seeds={"sac": 20}),
+        ),
+        Preset(
+            "table4.5",
+            "Six MuJoCo tasks (v4: the thesis's v2 layouts), full and partial: COPOS, COPOS-guided, "
+            "PPO, SAC, SAC-guided, TRPO; 1M steps",
+            {f"guided_rl/{t}-POMDP-v0": 1_000_000 for t in MUJOCO},
+            _cells(("copos", "ppo", "sac", "trpo"), ("copos", "ppo", "sac", "trpo"),
+                   ("copos", "sac")),
+            env_kwargs={"version": "v4"},
+        ),
+        Preset(
+            "table4.6",
+            "RockSample(4,4) (3M steps) and (5,7) (10M steps), full and partial: COPOS, "
+            "COPOS-guided, TRPO",
+            {"guided_rl/RockSample-4-4-v0": 3_000_000, "guided_rl/RockSample-5-7-v0": 10_000_000},
+            _cells(("copos", "trpo"), ("copos", "trpo"), ("copos",)),
+        ),
+        Preset(
+            "noisy",
+            "Noisy-LunarLander (sigma 0.05, one view, no flag): COPOS against COPOS-guided; 5M steps",
+            {"guided_rl/Noisy-LunarLander-v0": 5_000_000},
+            _cells((), ("copos",), ("copos",)),
+        ),
+    )
+}
+
+
+def get_preset(name: str) -> Preset:
+    if name not in PRESETS:
+        close = difflib.get_close_matches(name, list(PRESETS), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"unknown preset {name!r}{hint}; presets: {', '.join(PRESETS)}")
+    return PRESETS[name]

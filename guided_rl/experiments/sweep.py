@@ -1,0 +1,178 @@
+"""``grl sweep``: many runs, one single-threaded process each, on this machine or a Ray cluster.
+
+Every run has its own folder ``OUT/<task>/<algo>-<regime>/seed<k>``. Rerunning a sweep skips
+finished runs and resumes unfinished ones from their last checkpoint, so a sweep whose workers
+were killed (or whose machine went down) is finished by running the same command again.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from guided_rl.experiments.config import TrainConfig
+from guided_rl.experiments.presets import short_name
+from guided_rl.experiments.train import run_state
+
+BACKENDS = ("local", "ray")
+
+
+@dataclass
+class SweepRun:
+    config: TrainConfig
+    out: Path
+
+    @property
+    def name(self) -> str:
+        c = self.config
+        return f"{short_name(c.task)}/{c.algo}-{c.regime}/seed{c.seed}"
+
+
+def plan(configs: list[TrainConfig], out: Path) -> list[SweepRun]:
+    runs = [SweepRun(c, out / short_name(c.task) / f"{c.algo}-{c.regime}" / f"seed{c.seed}")
+            for c in configs]
+    names = [r.name for r in runs]
+    if len(set(names)) != len(names):
+        raise ValueError("the sweep lists the same task/algo/regime/seed twice")
+    return runs
+
+
+def _print(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def run_sweep(configs: list[TrainConfig], out: str | Path, workers: int = 2,
+              backend: str = "local", address: str | None = None,
+              echo: Callable[[str], None] = _print) -> dict[str, str]:
+    """Run every config; return ``{run name: "finished" | "failed: ..."}``.
+
+    ``local``: at most ``workers`` processes at a time on this machine. ``ray``: one Ray task
+    per run (1 CPU each) on the cluster at ``address`` (``host:port``); the run folders must be
+    on a file system every node sees.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+    if workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    out = Path(out)
+    runs = plan(configs, out)
+    for run in runs:
+        if run_state(run.out) != "new":
+            # Refuse a sweep that would resume someone else's run, before starting anything.
+            from guided_rl.experiments.train import _check_same_config
+
+            _check_same_config(run.config, run.out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = [r for r in runs if run_state(r.out) != "finished"]
+    status = {r.name: "finished" for r in runs if r not in todo}
+    resumable = sum(run_state(r.out) == "resumable" for r in todo)
+    echo(f"grl sweep: {len(runs)} runs, {len(status)} finished, {len(todo)} to do "
+         f"({resumable} to resume), backend {backend}")
+    if todo:
+        runner = _run_local if backend == "local" else _run_ray
+        runner(todo, workers, address, status, len(runs), echo, out)
+    failed = [n for n, s in status.items() if s != "finished"]
+    echo(f"grl sweep: {len(runs) - len(failed)}/{len(runs)} finished"
+         + (f"; {len(failed)} failed, rerun the same command to resume them" if failed else ""))
+    return status
+
+
+def _progress(status: dict[str, str], total: int, name: str, outcome: str, started: float,
+              echo) -> None:
+    done = sum(s == "finished" for s in status.values())
+    echo(f"[{done}/{total}] {name}: {outcome} ({time.perf_counter() - started:.0f} s)")
+
+
+def _summary_text(run: SweepRun) -> str:
+    summary = json.loads((run.out / "summary.json").read_text())
+    value = summary["last40_discounted_return" if "RockSample" in run.config.task else "last40_return"]
+    return f"last-40 {value:.3f}"
+
+
+# ---------------------------------------------------------------------- local processes
+def _run_local(todo: list[SweepRun], workers: int, address, status, total, echo, out) -> None:
+    configs_dir = out / ".sweep"
+    configs_dir.mkdir(parents=True, exist_ok=True)
+    pending = list(todo)
+    active: dict[subprocess.Popen, tuple[SweepRun, float, Path]] = {}
+    while pending or active:
+        while pending and len(active) < workers:
+            run = pending.pop(0)
+            cfg = configs_dir / (run.name.replace("/", "__") + ".json")
+            cfg.write_text(json.dumps(run.config.to_dict(), indent=2))
+            log = run.out.parent / f"{run.out.name}.log"
+            run.out.parent.mkdir(parents=True, exist_ok=True)
+            with open(log, "ab") as handle:
+                proc = subprocess.Popen(
+                    [sys.executable, "-m", "guided_rl.cli", "train", "--config", str(cfg),
+                     "--no-progress", "--out", str(run.out)],
+                    stdout=handle, stderr=subprocess.STDOUT,
+                )
+            active[proc] = (run, time.perf_counter(), log)
+        time.sleep(0.2)
+        for proc in [p for p in active if p.poll() is not None]:
+            run, started, log = active.pop(proc)
+            if proc.returncode == 0 and run_state(run.out) == "finished":
+                status[run.name] = "finished"
+                outcome = _summary_text(run)
+            else:
+                status[run.name] = f"failed: exit code {proc.returncode}, see {log}"
+                outcome = status[run.name]
+            _progress(status, total, run.name, outcome, started, echo)
+
+
+# ---------------------------------------------------------------------- ray
+def _train_remote(config_dict: dict, out: str) -> dict:
+    import torch
+
+    from guided_rl.experiments.train import train
+
+    torch.set_num_threads(1)
+    return train(TrainConfig.from_dict(config_dict), out)
+
+
+def check_ray_address(address: str, timeout: float = 3.0) -> None:
+    """Fail fast with a clear message when nothing listens at ``host:port``."""
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ValueError(f"Ray address must be host:port, got {address!r}")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout):
+            pass
+    except OSError as err:
+        raise ValueError(f"no Ray cluster reachable at {address}: {err}") from None
+
+
+def _run_ray(todo: list[SweepRun], workers: int, address, status, total, echo, out) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("the ray backend needs Ray: pip install 'guided-rl[ray]'") from None
+    if address:
+        check_ray_address(address)
+    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
+             **({} if address else {"num_cpus": workers, "include_dashboard": False}))
+    try:
+        # A killed worker is retried; the retry resumes the run from its last checkpoint.
+        remote = ray.remote(num_cpus=1, max_retries=3)(_train_remote)
+        started = time.perf_counter()
+        refs = {remote.remote(r.config.to_dict(), str(r.out.resolve())): r for r in todo}
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            run = refs.pop(ready[0])
+            try:
+                ray.get(ready[0])
+                status[run.name] = "finished"
+                outcome = _summary_text(run)
+            except Exception as err:  # noqa: BLE001 - report and go on with the others
+                status[run.name] = f"failed: {type(err).__name__}: {str(err).splitlines()[0]}"
+                outcome = status[run.name]
+            _progress(status, total, run.name, outcome, started, echo)
+    finally:
+        ray.shutdown()
