@@ -113,6 +113,12 @@ def _add_sweep(sub) -> None:
                    help="scale every preset budget, e.g. 0.1 for a laptop run")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="algo_kwargs",
                    help="override an algorithm hyperparameter in every run")
+    p.add_argument("--checkpoint-interval", type=int, dest="checkpoint_interval",
+                   help="steps between checkpoints of every run (default 50000)")
+    p.add_argument("--eval-interval", type=int, dest="eval_interval",
+                   help="steps between evaluations (default 100000)")
+    p.add_argument("--eval-episodes", type=int, dest="eval_episodes",
+                   help="episodes per evaluation and policy (default 5)")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -127,6 +133,9 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     overrides: dict[str, Any] = {}
     if args.algo_kwargs:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
+    for name in ("checkpoint_interval", "eval_interval", "eval_episodes"):
+        if getattr(args, name) is not None:
+            overrides[name] = getattr(args, name)
     if args.preset:
         if args.steps is not None:
             raise ValueError("use --steps-scale with --preset (budgets come from the preset)")

@@ -8,6 +8,7 @@ were killed (or whose machine went down) is finished by running the same command
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -150,6 +151,9 @@ def check_ray_address(address: str, timeout: float = 3.0) -> None:
 
 
 def _run_ray(todo: list[SweepRun], workers: int, address, status, total, echo, out) -> None:
+    if not address:
+        # A Ray started here serves this machine only: keep it on the loopback interface.
+        os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
     try:
         import ray
     except ImportError:

@@ -1,0 +1,114 @@
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from guided_rl.cli import main
+from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
+from guided_rl.experiments.presets import PRESETS, get_preset
+from guided_rl.experiments.sweep import check_ray_address, run_sweep
+from guided_rl.experiments.config import TrainConfig
+
+GRID = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guided",
+        "--regime", "partial", "--seeds", "1", "--steps", "6000", "--set", "n_steps=250",
+        "--checkpoint-interval", "500"]
+
+
+def sweep_cmd(out, *extra):
+    return [sys.executable, "-m", "guided_rl.cli", "sweep", *GRID, "--workers", "2",
+            "--out", str(out), *extra]
+
+
+def test_presets_cover_the_thesis_tables():
+    t46 = get_preset("table4.6")
+    runs = t46.runs()
+    assert len(runs) == 2 * 5 * 50
+    assert {(r.algo, r.regime) for r in runs} == {
+        ("copos", "full"), ("trpo", "full"), ("copos", "partial"), ("trpo", "partial"),
+        ("copos", "guided")}
+    budgets = {r.task: r.steps for r in runs}
+    assert budgets == {"guided_rl/RockSample-4-4-v0": 3_000_000, "guided_rl/RockSample-5-7-v0": 10_000_000}
+    t44 = get_preset("table4.4").runs()
+    assert sum(r.algo == "sac" for r in t44) == 2 * 20  # SAC: 20 seeds in table 4.4
+    assert {r.env_kwargs["version"] for r in get_preset("table4.5").runs()} == {"v4"}
+    assert len(get_preset("table4.5").runs(seeds=1)) == 6 * 10
+    scaled = get_preset("noisy").runs(seeds=3, steps_scale=0.01)
+    assert len(scaled) == 6 and {r.steps for r in scaled} == {50_000}
+    assert set(PRESETS) == {"table4.4", "table4.5", "table4.6", "noisy"}
+
+
+def test_unknown_preset_and_bad_scale(tmp_path, capsys):
+    assert main(["sweep", "--preset", "table4.7", "--out", str(tmp_path)]) == 2
+    assert "unknown preset 'table4.7'" in capsys.readouterr().err
+    assert main(["sweep", "--preset", "table4.6", "--steps-scale", "-1", "--out", str(tmp_path)]) == 2
+    assert "--steps-scale" in capsys.readouterr().err
+
+
+def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
+    out = tmp_path / "sweep"
+    victim = out / "RockSample-4-4" / "trpo-guided" / "seed0"
+    proc = subprocess.Popen(sweep_cmd(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 120
+    while not (victim / CHECKPOINT_NAME).exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.02)
+    pids = subprocess.run(["pgrep", "-f", f"out {victim}$"], capture_output=True, text=True).stdout.split()
+    assert pids, "the worker of the victim run was not found"
+    for pid in pids:
+        os.kill(int(pid), signal.SIGKILL)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 1, output
+    assert "1 failed" in output
+    assert not (victim / "summary.json").exists()
+
+    rerun = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stdout
+    assert "1 finished, 1 to do (1 to resume)" in rerun.stdout
+    # nothing lost: the resumed run logged what an uninterrupted run logs
+    reference = tmp_path / "reference"
+    config = TrainConfig.load(victim / "config.json")
+    from guided_rl.experiments.train import train
+    train(config, reference)
+    for name in ("episodes.csv", "progress.csv"):
+        assert (victim / name).read_text() == (reference / name).read_text()
+    # every run finished exactly once: a third sweep has nothing to do
+    third = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=120)
+    assert "2 finished, 0 to do" in third.stdout
+
+
+def test_missing_ray_address_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(ValueError, match="no Ray cluster reachable at 127.0.0.1:9"):
+        check_ray_address("127.0.0.1:9", timeout=0.5)
+    rc = main(["sweep", *GRID, "--backend", "ray", "--address", "127.0.0.1:9", "--out", str(tmp_path)])
+    assert rc == 2 and "no Ray cluster reachable" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing started, nothing written
+
+
+def test_ray_backend_matches_local_backend(tmp_path):
+    pytest.importorskip("ray")
+    port = 26379
+    ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
+    # A throwaway token (Ray 2.61 requires one) and a single-machine Ray bound to 127.0.0.1.
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+           "RAY_AUTH_TOKEN": "grl-test-" + os.urandom(16).hex()}
+    subprocess.run([ray_bin, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
+                    "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
+                   check=True, capture_output=True, env=env, timeout=120)
+    try:
+        small = [*GRID[:-6], "--steps", "1500", "--set", "n_steps=250"]
+        local, remote = tmp_path / "local", tmp_path / "ray"
+        base = [sys.executable, "-m", "guided_rl.cli", "sweep", *small]
+        subprocess.run([*base, "--out", str(local)], check=True, capture_output=True, env=env)
+        r = subprocess.run([*base, "--backend", "ray", "--address", f"127.0.0.1:{port}",
+                            "--out", str(remote)], capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "2/2 finished" in r.stdout
+        for run in ("trpo-guided", "trpo-partial"):
+            a = local / "RockSample-4-4" / run / "seed0" / "episodes.csv"
+            b = remote / "RockSample-4-4" / run / "seed0" / "episodes.csv"
+            assert a.read_text() == b.read_text(), run
+    finally:
+        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=120)
