@@ -19,8 +19,8 @@ from guided_rl import COPOS
 pytestmark = pytest.mark.slow
 
 # Calibrated with benchmarks/calibrate_copos.py (COPOS faithful vs sb3-contrib TRPO, same seeds):
-# CartPole 150k: COPOS 496.9 / 500.0 (seeds 0, 1), TRPO 500.0 (seed 0).
-# Pendulum 150k: COPOS -1127 (seed 0, first 40 episodes -1164), -1020 (seed 1); TRPO -280 (seed 0).
+# CartPole 150k: COPOS 496.9 / 500.0 / 492.2 (seeds 0, 1, 2), TRPO 500.0 / 500.0 (seeds 0, 1).
+# Pendulum 150k: COPOS -1127 (seed 0, first 40 episodes -1164), -1020 (seed 1); TRPO -280 / -425 (seeds 0, 1).
 CARTPOLE_STEPS, CARTPOLE_THRESHOLD = 150_000, 300.0
 PENDULUM_STEPS, PENDULUM_MIN_GAIN = 150_000, 100.0
 
