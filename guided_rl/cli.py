@@ -199,7 +199,7 @@ def _tasks(args: argparse.Namespace, argv: list[str]) -> int:
 def _demo(args: argparse.Namespace, argv: list[str]) -> int:
     from guided_rl.experiments.demo import run_demo
 
-    run_demo(steps=args.steps, seed=args.seed, out=Path(args.out))
+    run_demo(steps=args.steps, seed=args.seed, out=Path(args.out), algo=args.algo)
     return 0
 
 
@@ -213,9 +213,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     sub.add_parser("tasks", help="list the registered guided_rl tasks")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
-    demo = sub.add_parser("demo", help="a short guided-vs-partial comparison on RockSample(4,4)")
+    demo = sub.add_parser("demo", help="guided against partial COPOS on RockSample(4,4), a few minutes")
     demo.add_argument("--steps", type=int, default=150_000, help="budget per run")
     demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--algo", default="copos", help="copos (default), trpo or ppo")
     demo.add_argument("--out", default="runs/demo", help="folder for the two runs")
     return parser
 

@@ -20,7 +20,7 @@ def _run(config: TrainConfig, out: Path) -> dict:
 
 
 def run_demo(steps: int = 150_000, seed: int = 0, out: Path = Path("runs/demo"),
-             algo: str = "trpo") -> dict[str, dict]:
+             algo: str = "copos") -> dict[str, dict]:
     """Train ``algo`` guided and partial on RockSample(4,4) in parallel; print both results."""
     configs = {
         regime: TrainConfig(task=DEMO_TASK, algo=algo, regime=regime, steps=steps, seed=seed)

@@ -36,8 +36,10 @@ class SweepRun:
 
 
 def plan(configs: list[TrainConfig], out: Path) -> list[SweepRun]:
+    # Seed-major order: every cell gets its first seeds early, so a partial sweep is comparable.
+    ordered = sorted(enumerate(configs), key=lambda ic: (ic[1].seed, ic[0]))
     runs = [SweepRun(c, out / short_name(c.task) / f"{c.algo}-{c.regime}" / f"seed{c.seed}")
-            for c in configs]
+            for _, c in ordered]
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise ValueError("the sweep lists the same task/algo/regime/seed twice")

@@ -129,7 +129,15 @@ def system_info() -> dict[str, Any]:
 
     import guided_rl
 
+    import subprocess
+
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                                cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        commit = None
     return {
+        "git_commit": commit,
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "guided_rl": guided_rl.__version__,
