@@ -26,8 +26,14 @@ def main() -> None:
     args = parser.parse_args()
     unit = {"sac": 1000, "ppo": 2048}.get(args.algo, task_defaults(args.task).on_policy_batch)
     steps = unit * args.iterations
-    common = dict(task=args.task, algo=args.algo, regime="guided", steps=steps, seed=0,
-                  eval_interval=10 * steps)
+    common = dict(
+        task=args.task,
+        algo=args.algo,
+        regime="guided",
+        steps=steps,
+        seed=0,
+        eval_interval=10 * steps,
+    )
     times = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name, interval in (("none", 10 * steps), ("every", unit)):
@@ -36,8 +42,10 @@ def main() -> None:
             times[name] = (time.perf_counter() - start) / args.iterations
     print(f"{args.algo} on {args.task}: {unit} steps per iteration, {args.iterations} iterations")
     print(f"  per iteration, no checkpoint:        {times['none'] * 1e3:9.1f} ms")
-    print(f"  per iteration, checkpoint each time: {times['every'] * 1e3:9.1f} ms"
-          f"  ratio {times['every'] / times['none']:.3f}")
+    print(
+        f"  per iteration, checkpoint each time: {times['every'] * 1e3:9.1f} ms"
+        f"  ratio {times['every'] / times['none']:.3f}"
+    )
 
 
 if __name__ == "__main__":

@@ -39,24 +39,59 @@ def _add_train(sub) -> None:
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--n-envs", type=int, dest="n_envs", help="vectorized environments (default 1)")
     p.add_argument("--schedule", help="p_full shape: linear (default), exponential, cosine")
-    p.add_argument("--schedule-end", type=float, dest="schedule_end",
-                   help="fraction of training where p_full reaches 0 (default 0.5)")
-    p.add_argument("--replay-mixing", dest="replay_mixing",
-                   help="guided SAC: step (thesis, default) or sample")
-    p.add_argument("--history-length", type=int, dest="history_length",
-                   help="frames per observation (default: the task's, 5 for most)")
-    p.add_argument("--checkpoint-interval", type=int, dest="checkpoint_interval",
-                   help="steps between checkpoints (default 50000)")
-    p.add_argument("--eval-interval", type=int, dest="eval_interval",
-                   help="steps between evaluations on the test view (default 100000)")
-    p.add_argument("--eval-episodes", type=int, dest="eval_episodes",
-                   help="episodes per evaluation and policy (default 5)")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="algo_kwargs",
-                   help="override an algorithm hyperparameter, e.g. --set n_steps=512")
-    p.add_argument("--env-set", action="append", metavar="KEY=VALUE", dest="env_kwargs",
-                   help="pass an option to the task, e.g. --env-set version=v4")
-    p.add_argument("--progress", action=argparse.BooleanOptionalAction, dest="progress_bar",
-                   help="show a progress bar (default: when the terminal is interactive)")
+    p.add_argument(
+        "--schedule-end",
+        type=float,
+        dest="schedule_end",
+        help="fraction of training where p_full reaches 0 (default 0.5)",
+    )
+    p.add_argument(
+        "--replay-mixing", dest="replay_mixing", help="guided SAC: step (thesis, default) or sample"
+    )
+    p.add_argument(
+        "--history-length",
+        type=int,
+        dest="history_length",
+        help="frames per observation (default: the task's, 5 for most)",
+    )
+    p.add_argument(
+        "--checkpoint-interval",
+        type=int,
+        dest="checkpoint_interval",
+        help="steps between checkpoints (default 50000)",
+    )
+    p.add_argument(
+        "--eval-interval",
+        type=int,
+        dest="eval_interval",
+        help="steps between evaluations on the test view (default 100000)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        dest="eval_episodes",
+        help="episodes per evaluation and policy (default 5)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        dest="algo_kwargs",
+        help="override an algorithm hyperparameter, e.g. --set n_steps=512",
+    )
+    p.add_argument(
+        "--env-set",
+        action="append",
+        metavar="KEY=VALUE",
+        dest="env_kwargs",
+        help="pass an option to the task, e.g. --env-set version=v4",
+    )
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        dest="progress_bar",
+        help="show a progress bar (default: when the terminal is interactive)",
+    )
     p.add_argument("--out", required=True, help="run folder to create")
 
 
@@ -66,9 +101,21 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
     data: dict[str, Any] = {}
     if args.config:
         data.update(TrainConfig.load(args.config).to_dict())
-    for name in ("task", "algo", "regime", "steps", "seed", "n_envs", "schedule", "schedule_end",
-                 "replay_mixing", "history_length", "checkpoint_interval", "eval_interval",
-                 "eval_episodes"):
+    for name in (
+        "task",
+        "algo",
+        "regime",
+        "steps",
+        "seed",
+        "n_envs",
+        "schedule",
+        "schedule_end",
+        "replay_mixing",
+        "history_length",
+        "checkpoint_interval",
+        "eval_interval",
+        "eval_episodes",
+    ):
         value = getattr(args, name)
         if value is not None:
             data[name] = value
@@ -99,26 +146,52 @@ def _add_sweep(sub) -> None:
         "sweep",
         help="run tasks x algorithms x regimes x seeds, locally or on Ray",
         description="Run a preset (or a grid given by flags). Rerunning skips finished runs and "
-                    "resumes unfinished ones.",
+        "resumes unfinished ones.",
     )
     p.add_argument("--preset", help="a thesis experiment (see `grl presets`)")
-    p.add_argument("--task", action="append", dest="tasks", help="task id (repeatable); with "
-                   "--preset: only these of its tasks")
+    p.add_argument(
+        "--task",
+        action="append",
+        dest="tasks",
+        help="task id (repeatable); with --preset: only these of its tasks",
+    )
     p.add_argument("--algo", action="append", dest="algos", help="algorithm (repeatable)")
     p.add_argument("--regime", action="append", dest="regimes", help="regime (repeatable)")
     p.add_argument("--seeds", type=int, help="seeds per cell (preset default: the thesis's)")
     p.add_argument("--seed-start", type=int, default=0, dest="seed_start")
     p.add_argument("--steps", type=int, help="budget per run (without --preset; required then)")
-    p.add_argument("--steps-scale", type=float, default=1.0, dest="steps_scale",
-                   help="scale every preset budget, e.g. 0.1 for a laptop run")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", dest="algo_kwargs",
-                   help="override an algorithm hyperparameter in every run")
-    p.add_argument("--checkpoint-interval", type=int, dest="checkpoint_interval",
-                   help="steps between checkpoints of every run (default 50000)")
-    p.add_argument("--eval-interval", type=int, dest="eval_interval",
-                   help="steps between evaluations (default 100000)")
-    p.add_argument("--eval-episodes", type=int, dest="eval_episodes",
-                   help="episodes per evaluation and policy (default 5)")
+    p.add_argument(
+        "--steps-scale",
+        type=float,
+        default=1.0,
+        dest="steps_scale",
+        help="scale every preset budget, e.g. 0.1 for a laptop run",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        dest="algo_kwargs",
+        help="override an algorithm hyperparameter in every run",
+    )
+    p.add_argument(
+        "--checkpoint-interval",
+        type=int,
+        dest="checkpoint_interval",
+        help="steps between checkpoints of every run (default 50000)",
+    )
+    p.add_argument(
+        "--eval-interval",
+        type=int,
+        dest="eval_interval",
+        help="steps between evaluations (default 100000)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        dest="eval_episodes",
+        help="episodes per evaluation and policy (default 5)",
+    )
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -140,22 +213,31 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         if args.steps is not None:
             raise ValueError("use --steps-scale with --preset (budgets come from the preset)")
         configs = get_preset(args.preset).runs(
-            seeds=args.seeds, steps_scale=args.steps_scale, seed_start=args.seed_start,
-            tasks=args.tasks, algos=args.algos, regimes=args.regimes, **overrides)
+            seeds=args.seeds,
+            steps_scale=args.steps_scale,
+            seed_start=args.seed_start,
+            tasks=args.tasks,
+            algos=args.algos,
+            regimes=args.regimes,
+            **overrides,
+        )
     else:
         if not (args.tasks and args.algos and args.steps):
             raise ValueError("without --preset, give --task, --algo and --steps")
         configs = [
             TrainConfig(task=t, algo=a, regime=r, steps=args.steps, seed=s, **overrides)
-            for t in args.tasks for a in args.algos for r in (args.regimes or ["guided"])
+            for t in args.tasks
+            for a in args.algos
+            for r in (args.regimes or ["guided"])
             for s in range(args.seed_start, args.seed_start + (args.seeds or 1))
         ]
     if args.dry_run:
         for run in plan(configs, Path(args.out)):
             print(f"{run.name}  steps={run.config.steps}  -> {run.out}")
         return 0
-    status = run_sweep(configs, args.out, workers=args.workers, backend=args.backend,
-                       address=args.address)
+    status = run_sweep(
+        configs, args.out, workers=args.workers, backend=args.backend, address=args.address
+    )
     return 0 if all(s == "finished" for s in status.values()) else 1
 
 
@@ -165,15 +247,20 @@ def _presets(args: argparse.Namespace, argv: list[str]) -> int:
     for preset in PRESETS.values():
         runs = preset.runs()
         total_steps = sum(c.steps for c in runs)
-        print(f"{preset.name:<10} {len(runs):>5} runs, {total_steps / 1e9:.2f}G steps  "
-              f"{preset.description}")
+        print(
+            f"{preset.name:<10} {len(runs):>5} runs, {total_steps / 1e9:.2f}G steps  "
+            f"{preset.description}"
+        )
     return 0
 
 
 def _add_report(sub) -> None:
-    p = sub.add_parser("report", help="tables, curves and statistics from run folders",
-                       description="Per-task tables next to the thesis's values, learning and "
-                                   "entropy curves, aggregate statistics, a Markdown report.")
+    p = sub.add_parser(
+        "report",
+        help="tables, curves and statistics from run folders",
+        description="Per-task tables next to the thesis's values, learning and "
+        "entropy curves, aggregate statistics, a Markdown report.",
+    )
     p.add_argument("runs", nargs="+", help="run folders or folders containing runs")
     p.add_argument("--out", required=True, help="folder for the report")
     p.add_argument("--n-boot", type=int, default=2000, dest="n_boot", help="bootstrap samples")
@@ -213,7 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_report(sub)
     sub.add_parser("tasks", help="list the registered guided_rl tasks")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
-    demo = sub.add_parser("demo", help="guided against partial COPOS on RockSample(4,4), a few minutes")
+    demo = sub.add_parser(
+        "demo", help="guided against partial COPOS on RockSample(4,4), a few minutes"
+    )
     demo.add_argument("--steps", type=int, default=150_000, help="budget per run")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--algo", default="copos", help="copos (default), trpo or ppo")
@@ -221,8 +310,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-COMMANDS = {"train": _train, "sweep": _sweep, "report": _report, "tasks": _tasks,
-            "presets": _presets, "demo": _demo}
+COMMANDS = {
+    "train": _train,
+    "sweep": _sweep,
+    "report": _report,
+    "tasks": _tasks,
+    "presets": _presets,
+    "demo": _demo,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -24,7 +24,9 @@ class ToyPOMDP(gym.Env):
         self.hidden = tuple(hidden)
         self.horizon = horizon
         self.observation_space = spaces.Box(-10.0, 10.0, (4,), np.float32)
-        self.action_space = spaces.Discrete(3) if discrete else spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_space = (
+            spaces.Discrete(3) if discrete else spaces.Box(-1.0, 1.0, (2,), np.float32)
+        )
 
     def _views(self):
         full = np.array([self.pos, self.t / 10.0, self.secret, 1.0], np.float32)
@@ -57,4 +59,6 @@ def toy_env():
 
 if "grl-test/Toy-v0" not in gym.registry:
     gym.register("grl-test/Toy-v0", entry_point="tests.conftest:ToyPOMDP")
-    gym.register("grl-test/ToyBox-v0", entry_point="tests.conftest:ToyPOMDP", kwargs={"discrete": False})
+    gym.register(
+        "grl-test/ToyBox-v0", entry_point="tests.conftest:ToyPOMDP", kwargs={"discrete": False}
+    )

@@ -33,9 +33,19 @@ ROCK = "guided_rl/RockSample-4-4-v0"
 HOPPER = "guided_rl/Hopper-POMDP-v0"
 
 
-def make_run(root: Path, name: str, task: str, algo: str, regime: str, seed: int,
-             returns, discounted=None, finished: bool = True, episode_len: int = 100,
-             budget: int | None = None) -> Path:
+def make_run(
+    root: Path,
+    name: str,
+    task: str,
+    algo: str,
+    regime: str,
+    seed: int,
+    returns,
+    discounted=None,
+    finished: bool = True,
+    episode_len: int = 100,
+    budget: int | None = None,
+) -> Path:
     """Write a run folder whose episode ``i`` ends at step ``(i + 1) * episode_len``."""
     folder = root / name
     folder.mkdir(parents=True)
@@ -43,23 +53,53 @@ def make_run(root: Path, name: str, task: str, algo: str, regime: str, seed: int
     discounted = returns if discounted is None else np.asarray(discounted, dtype=float)
     steps = (np.arange(len(returns)) + 1) * episode_len
     budget = budget if budget is not None else int(steps[-1]) if len(steps) else 1000
-    config = {"task": task, "algo": algo, "regime": regime, "seed": seed, "steps": budget,
-              "n_envs": 1, "_meta": {"command": ["grl", "train"]}}
+    config = {
+        "task": task,
+        "algo": algo,
+        "regime": regime,
+        "seed": seed,
+        "steps": budget,
+        "n_envs": 1,
+        "_meta": {"command": ["grl", "train"]},
+    }
     (folder / "config.json").write_text(json.dumps(config))
-    pd.DataFrame({"step": steps, "return": returns, "discounted_return": discounted,
-                  "length": episode_len, "full_share": 0.5, "p_full": 0.5}).to_csv(
-        folder / "episodes.csv", index=False)
+    pd.DataFrame(
+        {
+            "step": steps,
+            "return": returns,
+            "discounted_return": discounted,
+            "length": episode_len,
+            "full_share": 0.5,
+            "p_full": 0.5,
+        }
+    ).to_csv(folder / "episodes.csv", index=False)
     # Two episodes per iteration; entropy decays with the seed as offset.
     it_steps = steps[1::2]
-    pd.DataFrame({"step": it_steps, "iteration": np.arange(len(it_steps)), "p_full": 0.5,
-                  "full_share": 0.5, "entropy": 2.0 * np.exp(-it_steps / 2000.0) + 0.01 * seed,
-                  "last40_return": 0.0, "last40_discounted_return": 0.0}).to_csv(
-        folder / "progress.csv", index=False)
+    pd.DataFrame(
+        {
+            "step": it_steps,
+            "iteration": np.arange(len(it_steps)),
+            "p_full": 0.5,
+            "full_share": 0.5,
+            "entropy": 2.0 * np.exp(-it_steps / 2000.0) + 0.01 * seed,
+            "last40_return": 0.0,
+            "last40_discounted_return": 0.0,
+        }
+    ).to_csv(folder / "progress.csv", index=False)
     if finished:
-        (folder / "summary.json").write_text(json.dumps({
-            "task": task, "algo": algo, "regime": regime, "seed": seed,
-            "steps": int(steps[-1]), "last40_return": float(returns[-40:].mean()),
-            "last40_discounted_return": float(discounted[-40:].mean())}))
+        (folder / "summary.json").write_text(
+            json.dumps(
+                {
+                    "task": task,
+                    "algo": algo,
+                    "regime": regime,
+                    "seed": seed,
+                    "steps": int(steps[-1]),
+                    "last40_return": float(returns[-40:].mean()),
+                    "last40_discounted_return": float(discounted[-40:].mean()),
+                }
+            )
+        )
     return folder
 
 
@@ -71,20 +111,67 @@ def tree(tmp_path_factory) -> Path:
     for seed in range(3):
         # Discounted returns 0..49 + seed: last-40 mean 29.5 + seed. The undiscounted column
         # is different so that a wrong metric shows.
-        make_run(root / "rock" / "guided", f"s{seed}", ROCK, "copos", "guided", seed,
-                 returns=100 + episodes, discounted=episodes + seed)
-        make_run(root / "rock" / "partial", f"s{seed}", ROCK, "copos", "partial", seed,
-                 returns=100 + episodes, discounted=episodes / 2 + seed)
-        make_run(root / "rock" / "full", f"s{seed}", ROCK, "copos", "full", seed,
-                 returns=100 + episodes, discounted=episodes + 2 * seed)
+        make_run(
+            root / "rock" / "guided",
+            f"s{seed}",
+            ROCK,
+            "copos",
+            "guided",
+            seed,
+            returns=100 + episodes,
+            discounted=episodes + seed,
+        )
+        make_run(
+            root / "rock" / "partial",
+            f"s{seed}",
+            ROCK,
+            "copos",
+            "partial",
+            seed,
+            returns=100 + episodes,
+            discounted=episodes / 2 + seed,
+        )
+        make_run(
+            root / "rock" / "full",
+            f"s{seed}",
+            ROCK,
+            "copos",
+            "full",
+            seed,
+            returns=100 + episodes,
+            discounted=episodes + 2 * seed,
+        )
     for seed in range(2):
-        make_run(root / "hopper", f"partial{seed}", HOPPER, "sac", "partial", seed,
-                 returns=10 * episodes + seed)
-        make_run(root / "hopper", f"guided{seed}", HOPPER, "sac", "guided", seed,
-                 returns=20 * episodes + seed)
+        make_run(
+            root / "hopper",
+            f"partial{seed}",
+            HOPPER,
+            "sac",
+            "partial",
+            seed,
+            returns=10 * episodes + seed,
+        )
+        make_run(
+            root / "hopper",
+            f"guided{seed}",
+            HOPPER,
+            "sac",
+            "guided",
+            seed,
+            returns=20 * episodes + seed,
+        )
     # One unfinished guided SAC run, 20 episodes in.
-    make_run(root / "hopper", "guided9", HOPPER, "sac", "guided", 9,
-             returns=20 * np.arange(20.0), finished=False, budget=10000)
+    make_run(
+        root / "hopper",
+        "guided9",
+        HOPPER,
+        "sac",
+        "guided",
+        9,
+        returns=20 * np.arange(20.0),
+        finished=False,
+        budget=10000,
+    )
     return root
 
 
@@ -113,7 +200,10 @@ def test_thesis_results_parse_rocksample_names():
     thesis = load_thesis_results()
     cell = thesis[(thesis.task == "RockSample(4,4)") & (thesis.algorithm == "COPOS-guided")]
     assert (cell["mean"].item(), cell["se"].item(), cell["metric"].item()) == (
-        11.83, 0.30, "discounted_return")
+        11.83,
+        0.30,
+        "discounted_return",
+    )
     assert len(thesis) == 81 and set(thesis.observability) == {"full", "partial", "noisy"}
 
 
@@ -134,13 +224,26 @@ def test_per_seed_last40_and_table(tree, report):
     hopper = load_runs([tree / "hopper"]).runs
     assert set(hopper["metric"]) == {"return"}
     np.testing.assert_allclose(
-        hopper[hopper["seed"] == 0].sort_values("algorithm")["last40"], [10 * 29.5, 20 * 29.5])
+        hopper[hopper["seed"] == 0].sort_values("algorithm")["last40"], [10 * 29.5, 20 * 29.5]
+    )
 
     table = pd.read_csv(report.parent / "tables.csv")
-    assert list(table.columns[:9]) == ["task", "algorithm", "observability", "metric", "mean",
-                                       "se", "n_seeds", "thesis_mean", "thesis_se"]
-    cell = table[(table.task == "RockSample(4,4)") & (table.algorithm == "COPOS-guided")
-                 & (table.observability == "partial")].iloc[0]
+    assert list(table.columns[:9]) == [
+        "task",
+        "algorithm",
+        "observability",
+        "metric",
+        "mean",
+        "se",
+        "n_seeds",
+        "thesis_mean",
+        "thesis_se",
+    ]
+    cell = table[
+        (table.task == "RockSample(4,4)")
+        & (table.algorithm == "COPOS-guided")
+        & (table.observability == "partial")
+    ].iloc[0]
     assert cell["mean"] == pytest.approx(30.5)
     assert cell["se"] == pytest.approx(np.std([29.5, 30.5, 31.5], ddof=1) / np.sqrt(3))
     assert cell["n_seeds"] == 3
@@ -223,8 +326,11 @@ def test_report_files(report):
             assert path.stat().st_size > 1024, path
     text = report.read_text()
     assert "figures/RockSample-4-4.png" in text
-    row = next(line for line in text.splitlines() if line.startswith("| COPOS-guided |")
-               and "30.50" in line)
+    row = next(
+        line
+        for line in text.splitlines()
+        if line.startswith("| COPOS-guided |") and "30.50" in line
+    )
     assert "30.50 ± 0.58 (3 seeds) | 11.83 ± 0.30" in row
     aggregate = pd.read_csv(out / "aggregate.csv")
     poi = aggregate[aggregate.statistic == "probability_of_improvement"].set_index("algorithm")
@@ -233,8 +339,12 @@ def test_report_files(report):
     assert poi.loc["SAC", "estimate"] == pytest.approx(2 / 3)
     iqm_rows = aggregate[aggregate.statistic == "iqm"]
     assert set(zip(iqm_rows.algorithm, iqm_rows.regime)) == {
-        ("COPOS", "full"), ("COPOS", "partial"), ("COPOS-guided", "guided"),
-        ("SAC", "partial"), ("SAC-guided", "guided")}
+        ("COPOS", "full"),
+        ("COPOS", "partial"),
+        ("COPOS-guided", "guided"),
+        ("SAC", "partial"),
+        ("SAC-guided", "guided"),
+    }
     assert ((iqm_rows.ci_low <= iqm_rows.estimate) & (iqm_rows.estimate <= iqm_rows.ci_high)).all()
     assert "min-max per task" in text
 
@@ -249,8 +359,7 @@ def test_unfinished_runs_flagged(report):
 
 
 def test_deterministic(tree, report):
-    names = ("report.md", "tables.csv", "aggregate.csv", "figures/Hopper.png",
-             "figures/Hopper.pdf")
+    names = ("report.md", "tables.csv", "aggregate.csv", "figures/Hopper.png", "figures/Hopper.pdf")
     before = {name: (report.parent / name).read_bytes() for name in names}
     again = build_report([tree], report.parent, n_boot=200, seed=3)
     for name in names:

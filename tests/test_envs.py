@@ -404,7 +404,7 @@ def test_lunar_pomdp_heuristic_landing_full_view_alarm_and_blind_band():
     env, steps = _heuristic_pair()
     low, high = env.unwrapped.blind_y_range
     blind_steps = 0
-    for i, (obs, info, bobs, r, br, te, bte, tr, btr) in enumerate(steps):
+    for _i, (obs, info, bobs, r, br, te, bte, tr, btr) in enumerate(steps):
         full = info["full_obs"]
         assert np.array_equal(full[:8], bobs)  # full view = base observation
         assert (r, te, tr) == (br, bte, btr)  # reward and termination from the true state
@@ -548,7 +548,7 @@ def test_mujoco_full_view_bit_identical_and_mask(task, version):
     env.action_space.seed(0)
     obs, info = env.reset(seed=0)
     bobs, _ = base.reset(seed=0)
-    for t in range(60):
+    for _t in range(60):
         full = info["full_obs"]
         assert full.dtype == bobs.dtype and np.array_equal(full, bobs)
         assert np.all(obs[hidden] == 0.0)

@@ -15,6 +15,7 @@ from tests.conftest import ToyPOMDP
 def venv(n_envs, discrete=True, mode="partial", record=False):
     def make():
         return HistoryObservation(ToyPOMDP(discrete=discrete), mode=mode, record_transitions=record)
+
     env = DummyVecEnv([make] * n_envs)
     env.seed(0)
     return env
@@ -66,9 +67,18 @@ def test_off_policy_share_tracks_p_full_and_transitions_are_consistent():
     steps = 3000
     schedule = LinearSchedule.until(2000)
     guidance = GuidanceCallback(schedule)
-    model = SAC("MlpPolicy", venv(2, discrete=False, record=True), seed=0, learning_starts=100,
-                train_freq=8, gradient_steps=1, batch_size=32, buffer_size=10_000,
-                replay_buffer_class=GuidedReplayBuffer, policy_kwargs=dict(net_arch=[8]))
+    model = SAC(
+        "MlpPolicy",
+        venv(2, discrete=False, record=True),
+        seed=0,
+        learning_starts=100,
+        train_freq=8,
+        gradient_steps=1,
+        batch_size=32,
+        buffer_size=10_000,
+        replay_buffer_class=GuidedReplayBuffer,
+        policy_kwargs=dict(net_arch=[8]),
+    )
     model.learn(steps, callback=guidance)
     buf = model.replay_buffer
     obs_flags = buf.observations[: buf.pos, :, 0]
@@ -78,16 +88,22 @@ def test_off_policy_share_tracks_p_full_and_transitions_are_consistent():
     # share of full transitions in windows of steps follows p_full
     for start in range(0, buf.pos - 250, 250):
         k = (start + 125) * 2  # two envs: global step ~ 2x buffer index
-        share = obs_flags[start:start + 250].mean()
+        share = obs_flags[start : start + 250].mean()
         assert abs(share - schedule(k)) < 0.12, (start, share, schedule(k))
     assert obs_flags[-200:].max() == 0.0  # p_full reached 0 at step 2000
 
 
 def test_sample_time_mixing_renders_minibatches_with_current_p_full():
-    model = SAC("MlpPolicy", venv(1, discrete=False, mode="full", record=True), seed=0,
-                learning_starts=10_000, buffer_size=2000,
-                replay_buffer_class=GuidedReplayBuffer, replay_buffer_kwargs={"mixing": "sample"},
-                policy_kwargs=dict(net_arch=[8]))
+    model = SAC(
+        "MlpPolicy",
+        venv(1, discrete=False, mode="full", record=True),
+        seed=0,
+        learning_starts=10_000,
+        buffer_size=2000,
+        replay_buffer_class=GuidedReplayBuffer,
+        replay_buffer_kwargs={"mixing": "sample"},
+        policy_kwargs=dict(net_arch=[8]),
+    )
     guidance = GuidanceCallback(LinearSchedule(0.0))  # p_full stays 1 while collecting
     model.learn(1000, callback=guidance)
     buf = model.replay_buffer
@@ -101,6 +117,7 @@ def test_sample_time_mixing_renders_minibatches_with_current_p_full():
 
 def test_guidance_errors():
     from gymnasium.wrappers import TimeLimit  # noqa: F401
+
     plain = DummyVecEnv([lambda: ToyPOMDP()])
     model = PPO("MlpPolicy", plain, n_steps=16, batch_size=16)
     with pytest.raises(ValueError, match="HistoryObservation"):
@@ -108,6 +125,8 @@ def test_guidance_errors():
     sac = SAC("MlpPolicy", venv(1, discrete=False), learning_starts=10)
     with pytest.raises(ValueError, match="GuidedReplayBuffer"):
         sac.learn(20, callback=GuidanceCallback(LinearSchedule(0.1)))
-    with pytest.raises(ValueError, match="info\\[\"grl_transition\"\\]"):
+    with pytest.raises(ValueError, match='info\\["grl_transition"\\]'):
         buf = GuidedReplayBuffer(10, sac.observation_space, sac.action_space)
-        buf.add(np.zeros((1, 20)), np.zeros((1, 20)), np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{}])
+        buf.add(
+            np.zeros((1, 20)), np.zeros((1, 20)), np.zeros((1, 2)), np.zeros(1), np.zeros(1), [{}]
+        )

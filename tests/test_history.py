@@ -20,7 +20,7 @@ def test_frame_layout_discrete_newest_first_and_zero_padded():
     np.testing.assert_array_equal(f[0, 1:5], info["full_obs"][1:5])  # view after the flag
     np.testing.assert_array_equal(f[0, 5:], 0.0)  # no previous action at reset
     np.testing.assert_array_equal(f[1:], 0.0)  # frames before the start, flag included
-    obs2, *_ , info2 = env.step(2)
+    obs2, *_, info2 = env.step(2)
     f2 = frames(obs2, env)
     np.testing.assert_array_equal(f2[0, 5:], [0, 0, 1])  # one-hot previous action
     np.testing.assert_array_equal(f2[1], f[0])  # the old frame moved back by one
@@ -67,7 +67,9 @@ def test_switch_mode_mid_episode_is_exact():
     partial_now = env.render_observation("partial")
     env.set_mode("full")
     obs, *_, info = env.step(1)
-    assert frames(obs, env)[:, 0].tolist() == [1.0] * 5  # reset + 4 steps: every frame rendered full
+    assert (
+        frames(obs, env)[:, 0].tolist() == [1.0] * 5
+    )  # reset + 4 steps: every frame rendered full
     np.testing.assert_array_equal(frames(obs, env)[1], frames(full_now, env)[0])
     assert frames(partial_now, env)[0, 0] == 0.0
 
@@ -104,12 +106,15 @@ def test_full_mode_without_full_obs_is_a_clear_error():
         env.reset(seed=0)
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"length": 0}, "history length"),
-    ({"mode": "ful"}, "unknown history mode"),
-    ({"p_full": 1.5}, "p_full"),
-    ({"action_position": 9}, "action_position"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"length": 0}, "history length"),
+        ({"mode": "ful"}, "unknown history mode"),
+        ({"p_full": 1.5}, "p_full"),
+        ({"action_position": 9}, "action_position"),
+    ],
+)
 def test_bad_options(kwargs, message):
     with pytest.raises(ValueError, match=message):
         HistoryObservation(ToyPOMDP(), **kwargs)

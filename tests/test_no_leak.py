@@ -2,7 +2,8 @@
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import guided_rl
 from guided_rl.experiments.config import TrainConfig
@@ -47,7 +48,9 @@ def check_episode_frames(task, seed, regime):
 
 
 @pytest.mark.parametrize("task", guided_rl.TASK_IDS)
-@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(seed=st.integers(0, 2**31 - 1))
 def test_partial_histories_never_leak(task, seed):
     blind = check_episode_frames(task, seed, "partial")

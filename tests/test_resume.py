@@ -2,7 +2,6 @@
 run logs (single thread, same seed)."""
 
 import json
-import os
 import random
 import signal
 import subprocess
@@ -15,19 +14,61 @@ from guided_rl.cli import main
 from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
 
 RUNS = {
-    "on-policy": ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guided",
-                  "--steps", "5000", "--set", "n_steps=250", "--checkpoint-interval", "750",
-                  "--eval-interval", "1000", "--eval-episodes", "2"],
-    "off-policy": ["--task", "guided_rl/Hopper-POMDP-v0", "--algo", "sac", "--regime", "guided",
-                   "--steps", "2500", "--set", "learning_starts=200", "--set", "batch_size=32",
-                   "--set", 'policy_kwargs={"net_arch": [16, 16]}', "--checkpoint-interval", "600",
-                   "--eval-interval", "1000", "--eval-episodes", "1"],
+    "on-policy": [
+        "--task",
+        "guided_rl/RockSample-4-4-v0",
+        "--algo",
+        "trpo",
+        "--regime",
+        "guided",
+        "--steps",
+        "5000",
+        "--set",
+        "n_steps=250",
+        "--checkpoint-interval",
+        "750",
+        "--eval-interval",
+        "1000",
+        "--eval-episodes",
+        "2",
+    ],
+    "off-policy": [
+        "--task",
+        "guided_rl/Hopper-POMDP-v0",
+        "--algo",
+        "sac",
+        "--regime",
+        "guided",
+        "--steps",
+        "2500",
+        "--set",
+        "learning_starts=200",
+        "--set",
+        "batch_size=32",
+        "--set",
+        'policy_kwargs={"net_arch": [16, 16]}',
+        "--checkpoint-interval",
+        "600",
+        "--eval-interval",
+        "1000",
+        "--eval-episodes",
+        "1",
+    ],
 }
 LOGS = ("episodes.csv", "progress.csv", "eval.csv")
 
 
 def grl(argv, out):
-    return [sys.executable, "-m", "guided_rl.cli", "train", *argv, "--no-progress", "--out", str(out)]
+    return [
+        sys.executable,
+        "-m",
+        "guided_rl.cli",
+        "train",
+        *argv,
+        "--no-progress",
+        "--out",
+        str(out),
+    ]
 
 
 @pytest.mark.parametrize("kind", sorted(RUNS))
@@ -55,8 +96,17 @@ def test_killed_run_resumes_to_identical_logs(tmp_path, kind):
     assert not (killed / CHECKPOINT_NAME).exists()  # a finished run keeps no checkpoint
 
 
-ARGS = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--set", "n_steps=128",
-        "--checkpoint-interval", "256", "--no-progress"]
+ARGS = [
+    "--task",
+    "guided_rl/RockSample-4-4-v0",
+    "--algo",
+    "trpo",
+    "--set",
+    "n_steps=128",
+    "--checkpoint-interval",
+    "256",
+    "--no-progress",
+]
 
 
 def test_finished_run_is_never_rerun(tmp_path, capsys):
@@ -71,8 +121,11 @@ def test_finished_run_is_never_rerun(tmp_path, capsys):
 def _interrupted_run(tmp_path):
     """A run folder as a kill after its first checkpoint leaves it."""
     out = tmp_path / "run"
-    proc = subprocess.Popen(grl([*ARGS[:-1], "--steps", "200000"], out),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        grl([*ARGS[:-1], "--steps", "200000"], out),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     while not (out / CHECKPOINT_NAME).exists():
         assert proc.poll() is None
         time.sleep(0.02)

@@ -4,7 +4,11 @@ import pickle
 import pytest
 
 from guided_rl.guidance.schedules import (
-    ConstantSchedule, CosineSchedule, ExponentialSchedule, LinearSchedule, make_schedule,
+    ConstantSchedule,
+    CosineSchedule,
+    ExponentialSchedule,
+    LinearSchedule,
+    make_schedule,
 )
 
 
@@ -16,8 +20,9 @@ def test_linear_is_the_thesis_schedule():
     assert LinearSchedule.until(500) == s
 
 
-@pytest.mark.parametrize("s", [LinearSchedule.until(100), ExponentialSchedule.until(100),
-                               CosineSchedule.until(100)])
+@pytest.mark.parametrize(
+    "s", [LinearSchedule.until(100), ExponentialSchedule.until(100), CosineSchedule.until(100)]
+)
 def test_shapes_start_at_one_fall_monotonically_and_reach_zero_at_end(s):
     values = [s(k) for k in range(0, 130)]
     assert values[0] == 1.0
@@ -31,13 +36,16 @@ def test_cosine_and_exponential_values():
     assert ExponentialSchedule(0.1)(10) == pytest.approx(math.exp(-1))
 
 
-@pytest.mark.parametrize("factory, message", [
-    (lambda: LinearSchedule(-0.1), "must be >= 0"),
-    (lambda: ExponentialSchedule(-1.0), "must be >= 0"),
-    (lambda: CosineSchedule(0), "positive"),
-    (lambda: ConstantSchedule(2.0), r"\[0, 1\]"),
-    (lambda: make_schedule("linaer", end=10), "unknown schedule"),
-])
+@pytest.mark.parametrize(
+    "factory, message",
+    [
+        (lambda: LinearSchedule(-0.1), "must be >= 0"),
+        (lambda: ExponentialSchedule(-1.0), "must be >= 0"),
+        (lambda: CosineSchedule(0), "positive"),
+        (lambda: ConstantSchedule(2.0), r"\[0, 1\]"),
+        (lambda: make_schedule("linaer", end=10), "unknown schedule"),
+    ],
+)
 def test_bad_schedules_raise(factory, message):
     with pytest.raises(ValueError, match=message):
         factory()

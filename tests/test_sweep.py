@@ -8,18 +8,43 @@ import pytest
 
 from guided_rl.cli import main
 from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
-from guided_rl.experiments.presets import PRESETS, get_preset
-from guided_rl.experiments.sweep import check_ray_address, run_sweep
 from guided_rl.experiments.config import TrainConfig
+from guided_rl.experiments.presets import PRESETS, get_preset
+from guided_rl.experiments.sweep import check_ray_address
 
-GRID = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guided",
-        "--regime", "partial", "--seeds", "1", "--steps", "6000", "--set", "n_steps=250",
-        "--checkpoint-interval", "500"]
+GRID = [
+    "--task",
+    "guided_rl/RockSample-4-4-v0",
+    "--algo",
+    "trpo",
+    "--regime",
+    "guided",
+    "--regime",
+    "partial",
+    "--seeds",
+    "1",
+    "--steps",
+    "6000",
+    "--set",
+    "n_steps=250",
+    "--checkpoint-interval",
+    "500",
+]
 
 
 def sweep_cmd(out, *extra):
-    return [sys.executable, "-m", "guided_rl.cli", "sweep", *GRID, "--workers", "2",
-            "--out", str(out), *extra]
+    return [
+        sys.executable,
+        "-m",
+        "guided_rl.cli",
+        "sweep",
+        *GRID,
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        *extra,
+    ]
 
 
 def test_presets_cover_the_thesis_tables():
@@ -27,10 +52,17 @@ def test_presets_cover_the_thesis_tables():
     runs = t46.runs()
     assert len(runs) == 2 * 5 * 50
     assert {(r.algo, r.regime) for r in runs} == {
-        ("copos", "full"), ("trpo", "full"), ("copos", "partial"), ("trpo", "partial"),
-        ("copos", "guided")}
+        ("copos", "full"),
+        ("trpo", "full"),
+        ("copos", "partial"),
+        ("trpo", "partial"),
+        ("copos", "guided"),
+    }
     budgets = {r.task: r.steps for r in runs}
-    assert budgets == {"guided_rl/RockSample-4-4-v0": 3_000_000, "guided_rl/RockSample-5-7-v0": 10_000_000}
+    assert budgets == {
+        "guided_rl/RockSample-4-4-v0": 3_000_000,
+        "guided_rl/RockSample-5-7-v0": 10_000_000,
+    }
     t44 = get_preset("table4.4").runs()
     assert sum(r.algo == "sac" for r in t44) == 2 * 20  # SAC: 20 seeds in table 4.4
     assert {r.env_kwargs["version"] for r in get_preset("table4.5").runs()} == {"v4"}
@@ -43,19 +75,25 @@ def test_presets_cover_the_thesis_tables():
 def test_unknown_preset_and_bad_scale(tmp_path, capsys):
     assert main(["sweep", "--preset", "table4.7", "--out", str(tmp_path)]) == 2
     assert "unknown preset 'table4.7'" in capsys.readouterr().err
-    assert main(["sweep", "--preset", "table4.6", "--steps-scale", "-1", "--out", str(tmp_path)]) == 2
+    assert (
+        main(["sweep", "--preset", "table4.6", "--steps-scale", "-1", "--out", str(tmp_path)]) == 2
+    )
     assert "--steps-scale" in capsys.readouterr().err
 
 
 def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
     out = tmp_path / "sweep"
     victim = out / "RockSample-4-4" / "trpo-guided" / "seed0"
-    proc = subprocess.Popen(sweep_cmd(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        sweep_cmd(out), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
     deadline = time.time() + 120
     while not (victim / CHECKPOINT_NAME).exists():
         assert time.time() < deadline and proc.poll() is None
         time.sleep(0.02)
-    pids = subprocess.run(["pgrep", "-f", f"out {victim}$"], capture_output=True, text=True).stdout.split()
+    pids = subprocess.run(
+        ["pgrep", "-f", f"out {victim}$"], capture_output=True, text=True
+    ).stdout.split()
     assert pids, "the worker of the victim run was not found"
     for pid in pids:
         os.kill(int(pid), signal.SIGKILL)
@@ -71,6 +109,7 @@ def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
     reference = tmp_path / "reference"
     config = TrainConfig.load(victim / "config.json")
     from guided_rl.experiments.train import train
+
     train(config, reference)
     for name in ("episodes.csv", "progress.csv"):
         assert (victim / name).read_text() == (reference / name).read_text()
@@ -82,7 +121,9 @@ def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
 def test_missing_ray_address_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(ValueError, match="no Ray cluster reachable at 127.0.0.1:9"):
         check_ray_address("127.0.0.1:9", timeout=0.5)
-    rc = main(["sweep", *GRID, "--backend", "ray", "--address", "127.0.0.1:9", "--out", str(tmp_path)])
+    rc = main(
+        ["sweep", *GRID, "--backend", "ray", "--address", "127.0.0.1:9", "--out", str(tmp_path)]
+    )
     assert rc == 2 and "no Ray cluster reachable" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())  # nothing started, nothing written
 
@@ -92,18 +133,39 @@ def test_ray_backend_matches_local_backend(tmp_path):
     port = 26379
     ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
     # A throwaway token (Ray 2.61 requires one) and a single-machine Ray bound to 127.0.0.1.
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
-           "RAY_AUTH_TOKEN": "grl-test-" + os.urandom(16).hex()}
-    subprocess.run([ray_bin, "start", "--head", "--node-ip-address=127.0.0.1", f"--port={port}",
-                    "--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"],
-                   check=True, capture_output=True, env=env, timeout=120)
+    env = {
+        **os.environ,
+        "RAY_USAGE_STATS_ENABLED": "0",
+        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+        "RAY_AUTH_TOKEN": "grl-test-" + os.urandom(16).hex(),
+    }
+    subprocess.run(
+        [
+            ray_bin,
+            "start",
+            "--head",
+            "--node-ip-address=127.0.0.1",
+            f"--port={port}",
+            "--num-cpus=2",
+            "--include-dashboard=false",
+            "--disable-usage-stats",
+        ],
+        check=True,
+        capture_output=True,
+        env=env,
+        timeout=120,
+    )
     try:
         small = [*GRID[:-6], "--steps", "1500", "--set", "n_steps=250"]
         local, remote = tmp_path / "local", tmp_path / "ray"
         base = [sys.executable, "-m", "guided_rl.cli", "sweep", *small]
         subprocess.run([*base, "--out", str(local)], check=True, capture_output=True, env=env)
-        r = subprocess.run([*base, "--backend", "ray", "--address", f"127.0.0.1:{port}",
-                            "--out", str(remote)], capture_output=True, text=True, env=env)
+        r = subprocess.run(
+            [*base, "--backend", "ray", "--address", f"127.0.0.1:{port}", "--out", str(remote)],
+            capture_output=True,
+            text=True,
+            env=env,
+        )
         assert r.returncode == 0, r.stdout + r.stderr
         assert "2/2 finished" in r.stdout
         for run in ("trpo-guided", "trpo-partial"):

@@ -11,24 +11,48 @@ TINY = {
     "ppo": ["--set", "n_steps=128", "--set", "batch_size=64", "--set", "n_epochs=2"],
     "trpo": ["--set", "n_steps=128"],
     "copos": ["--set", "n_steps=128"],
-    "sac": ["--set", "learning_starts=64", "--set", "batch_size=32",
-            "--set", 'policy_kwargs={"net_arch": [16, 16]}'],
+    "sac": [
+        "--set",
+        "learning_starts=64",
+        "--set",
+        "batch_size=32",
+        "--set",
+        'policy_kwargs={"net_arch": [16, 16]}',
+    ],
 }
 
 
 def train(tmp_path, name, task, algo, regime="guided", steps=512, seed=0, extra=()):
     out = tmp_path / name
-    argv = ["train", "--task", task, "--algo", algo, "--regime", regime, "--steps", str(steps),
-            "--seed", str(seed), "--out", str(out), *TINY[algo], *extra]
+    argv = [
+        "train",
+        "--task",
+        task,
+        "--algo",
+        algo,
+        "--regime",
+        regime,
+        "--steps",
+        str(steps),
+        "--seed",
+        str(seed),
+        "--out",
+        str(out),
+        *TINY[algo],
+        *extra,
+    ]
     assert main(argv) == 0
     return out
 
 
-@pytest.mark.parametrize("algo, task", [
-    ("ppo", "guided_rl/RockSample-4-4-v0"),
-    ("trpo", "guided_rl/RockSample-4-4-v0"),
-    ("sac", "grl-test/ToyBox-v0"),
-])
+@pytest.mark.parametrize(
+    "algo, task",
+    [
+        ("ppo", "guided_rl/RockSample-4-4-v0"),
+        ("trpo", "guided_rl/RockSample-4-4-v0"),
+        ("sac", "grl-test/ToyBox-v0"),
+    ],
+)
 def test_run_folder_for_each_algorithm(tmp_path, algo, task):
     out = train(tmp_path, algo, task, algo)
     for name in ("config.json", "episodes.csv", "progress.csv", "model.zip", "summary.json"):
@@ -45,7 +69,8 @@ def test_run_folder_for_each_algorithm(tmp_path, algo, task):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["last40_return"] == pytest.approx(episodes["return"].tail(40).mean())
     assert summary["last40_discounted_return"] == pytest.approx(
-        episodes["discounted_return"].tail(40).mean())
+        episodes["discounted_return"].tail(40).mean()
+    )
     config = TrainConfig.load(out / "config.json")  # config.json reruns the run
     assert (config.task, config.algo, config.regime) == (task, algo, "guided")
 
@@ -62,8 +87,9 @@ def test_discounted_return_uses_gamma_095(tmp_path):
     assert (abs(single["discounted_return"] - expected) < 1e-9).mean() > 0.8
 
 
-@pytest.mark.parametrize("algo, task", [("trpo", "guided_rl/RockSample-4-4-v0"),
-                                        ("sac", "grl-test/ToyBox-v0")])
+@pytest.mark.parametrize(
+    "algo, task", [("trpo", "guided_rl/RockSample-4-4-v0"), ("sac", "grl-test/ToyBox-v0")]
+)
 def test_same_seed_same_episodes(tmp_path, algo, task):
     a = train(tmp_path, "a", task, algo, seed=3)
     b = train(tmp_path, "b", task, algo, seed=3)
@@ -74,8 +100,12 @@ def test_same_seed_same_episodes(tmp_path, algo, task):
 
 
 def test_regimes_full_and_partial_set_p_full(tmp_path):
-    full = pd.read_csv(train(tmp_path, "f", "guided_rl/RockSample-4-4-v0", "trpo", "full") / "episodes.csv")
-    part = pd.read_csv(train(tmp_path, "p", "guided_rl/RockSample-4-4-v0", "trpo", "partial") / "episodes.csv")
+    full = pd.read_csv(
+        train(tmp_path, "f", "guided_rl/RockSample-4-4-v0", "trpo", "full") / "episodes.csv"
+    )
+    part = pd.read_csv(
+        train(tmp_path, "p", "guided_rl/RockSample-4-4-v0", "trpo", "partial") / "episodes.csv"
+    )
     assert (full["full_share"] == 1).all() and (full["p_full"] == 1).all()
     assert (part["full_share"] == 0).all() and (part["p_full"] == 0).all()
 
@@ -85,22 +115,32 @@ def test_guided_p_full_reaches_zero_at_mid_training(tmp_path):
     progress = pd.read_csv(out / "progress.csv")
     assert progress["p_full"].tolist() == pytest.approx([1, 0.75, 0.5, 0.25, 0, 0, 0, 0])
     assert progress["full_share"].tolist() == pytest.approx(
-        [1, 96 / 128, 64 / 128, 32 / 128, 0, 0, 0, 0])
+        [1, 96 / 128, 64 / 128, 32 / 128, 0, 0, 0, 0]
+    )
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--task", "guided_rl/RockSample-4-4", "--algo", "trpo"], "unknown task"),
-    (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trop"], "did you mean 'trpo'"),
-    (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guidde"],
-     "unknown regime"),
-    (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--set", "n_step=5"],
-     "no parameter 'n_step'"),
-    (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "-5"], "steps"),
-    (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--schedule-end", "1.5"],
-     "schedule_end"),
-    (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "sac"], "Box"),
-    (["--task", "CartPole-v1", "--algo", "trpo", "--regime", "guided"], 'info["full_obs"]'),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--task", "guided_rl/RockSample-4-4", "--algo", "trpo"], "unknown task"),
+        (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trop"], "did you mean 'trpo'"),
+        (
+            ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guidde"],
+            "unknown regime",
+        ),
+        (
+            ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--set", "n_step=5"],
+            "no parameter 'n_step'",
+        ),
+        (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "-5"], "steps"),
+        (
+            ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--schedule-end", "1.5"],
+            "schedule_end",
+        ),
+        (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "sac"], "Box"),
+        (["--task", "CartPole-v1", "--algo", "trpo", "--regime", "guided"], 'info["full_obs"]'),
+    ],
+)
 def test_bad_input_is_a_clear_error(tmp_path, capsys, argv, message):
     rc = main(["train", *argv, "--out", str(tmp_path / "x")])
     assert rc == 2

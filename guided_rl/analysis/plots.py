@@ -71,8 +71,9 @@ def _interpolate(step: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.nd
     return out
 
 
-def task_curves(runset: RunSet, task: str, grid: np.ndarray, source: str = "episodes"
-                ) -> dict[tuple[str, str], tuple[np.ndarray, pd.DataFrame]]:
+def task_curves(
+    runset: RunSet, task: str, grid: np.ndarray, source: str = "episodes"
+) -> dict[tuple[str, str], tuple[np.ndarray, pd.DataFrame]]:
     """Per-seed curves of one task on ``grid``.
 
     Args:
@@ -83,24 +84,33 @@ def task_curves(runset: RunSet, task: str, grid: np.ndarray, source: str = "epis
         ``(observability, algorithm) -> (curves, runs)``: a ``(seeds, grid)`` array (NaN where
         a seed has no value) and the matching rows of ``runset.runs``.
     """
-    frame, column = ((runset.episodes, "curve") if source == "episodes"
-                     else (runset.progress, "entropy"))
+    frame, column = (
+        (runset.episodes, "curve") if source == "episodes" else (runset.progress, "entropy")
+    )
     runs = runset.runs[runset.runs["task"] == task]
     out = {}
-    for (observability, algorithm), group in runs.groupby(["observability", "algorithm"],
-                                                          sort=True):
+    for (observability, algorithm), group in runs.groupby(
+        ["observability", "algorithm"], sort=True
+    ):
         group = group.sort_values(["seed", "path"])
         rows = []
         for run in group["run"]:
             data = frame[frame["run"] == run]
-            rows.append(_interpolate(data["step"].to_numpy(float),
-                                     data[column].to_numpy(float), grid))
+            rows.append(
+                _interpolate(data["step"].to_numpy(float), data[column].to_numpy(float), grid)
+            )
         out[(observability, algorithm)] = (np.vstack(rows), group)
     return out
 
 
-def plot_task(runset: RunSet, task: str, out_dir: str | Path, n_boot: int = N_BOOT,
-              seed: int = 0, grid_points: int = GRID_POINTS) -> list[Path]:
+def plot_task(
+    runset: RunSet,
+    task: str,
+    out_dir: str | Path,
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    grid_points: int = GRID_POINTS,
+) -> list[Path]:
     """Draw one task's figure and save it as ``<slug>.png`` and ``<slug>.pdf`` in ``out_dir``.
 
     Returns the two paths. Deterministic for the same runs, ``n_boot`` and ``seed``.
@@ -111,18 +121,24 @@ def plot_task(runset: RunSet, task: str, out_dir: str | Path, n_boot: int = N_BO
     metric = str(runs["metric"].iloc[0]) if len(runs) else "return"
     max_step = float(runs["steps"].max()) if len(runs) else 0.0
     grid = np.linspace(0.0, max(max_step, 1.0), grid_points)
-    curves = {"episodes": task_curves(runset, task, grid, "episodes"),
-              "progress": task_curves(runset, task, grid, "progress")}
+    curves = {
+        "episodes": task_curves(runset, task, grid, "episodes"),
+        "progress": task_curves(runset, task, grid, "progress"),
+    }
 
     fig = Figure(figsize=(11.0, 7.5))
     FigureCanvasAgg(fig)
     axes = fig.subplots(2, 2, sharex=True)
     right = sorted({o for o in runs["observability"] if o != "full"}) or ["partial"]
     titles = ["full observations", f"{' / '.join(right)} observations"]
-    ylabels = {"episodes": ("mean discounted return, last 40 episodes"
-                            if metric == "discounted_return"
-                            else "mean return, last 40 episodes"),
-               "progress": "policy entropy"}
+    ylabels = {
+        "episodes": (
+            "mean discounted return, last 40 episodes"
+            if metric == "discounted_return"
+            else "mean return, last 40 episodes"
+        ),
+        "progress": "policy entropy",
+    }
     spare: dict[str, str] = {}
     for row, source in enumerate(("episodes", "progress")):
         for col in range(2):
@@ -144,8 +160,15 @@ def plot_task(runset: RunSet, task: str, out_dir: str | Path, n_boot: int = N_BO
             if drawn:
                 ax.legend(fontsize=8, loc="best")
             else:
-                ax.text(0.5, 0.5, "no runs", ha="center", va="center",
-                        transform=ax.transAxes, color="gray")
+                ax.text(
+                    0.5,
+                    0.5,
+                    "no runs",
+                    ha="center",
+                    va="center",
+                    transform=ax.transAxes,
+                    color="gray",
+                )
             if row == 0:
                 ax.set_title(titles[col])
             else:
@@ -153,8 +176,10 @@ def plot_task(runset: RunSet, task: str, out_dir: str | Path, n_boot: int = N_BO
             if col == 0:
                 ax.set_ylabel(ylabels[source])
             ax.grid(True, alpha=0.3)
-    fig.suptitle(f"{task}: learning curve (top) and entropy (bottom), "
-                 f"mean over seeds with bootstrapped 95% CI")
+    fig.suptitle(
+        f"{task}: learning curve (top) and entropy (bottom), "
+        f"mean over seeds with bootstrapped 95% CI"
+    )
     fig.tight_layout()
     stem = out_dir / figure_slug(task)
     png, pdf = stem.with_suffix(".png"), stem.with_suffix(".pdf")
@@ -164,8 +189,11 @@ def plot_task(runset: RunSet, task: str, out_dir: str | Path, n_boot: int = N_BO
     return [png, pdf]
 
 
-def plot_tasks(runset: RunSet, out_dir: str | Path, n_boot: int = N_BOOT, seed: int = 0
-               ) -> dict[str, list[Path]]:
+def plot_tasks(
+    runset: RunSet, out_dir: str | Path, n_boot: int = N_BOOT, seed: int = 0
+) -> dict[str, list[Path]]:
     """One figure per task of ``runset`` (see :func:`plot_task`); task -> its two files."""
-    return {task: plot_task(runset, task, out_dir, n_boot=n_boot, seed=seed)
-            for task in sorted(runset.runs["task"].unique())}
+    return {
+        task: plot_task(runset, task, out_dir, n_boot=n_boot, seed=seed)
+        for task in sorted(runset.runs["task"].unique())
+    }

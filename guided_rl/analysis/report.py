@@ -30,10 +30,32 @@ NORMALISATION = (
     "min-max per task over every run of that task (all algorithms and regimes): "
     "(x - min) / (max - min), 0.5 when all runs of the task score the same"
 )
-TABLE_COLUMNS = ["task", "algorithm", "observability", "metric", "mean", "se", "n_seeds",
-                 "thesis_mean", "thesis_se", "thesis_seeds", "n_runs", "n_unfinished"]
-AGGREGATE_COLUMNS = ["statistic", "algorithm", "regime", "estimate", "ci_low", "ci_high",
-                     "n_tasks", "n_runs", "tasks", "normalisation"]
+TABLE_COLUMNS = [
+    "task",
+    "algorithm",
+    "observability",
+    "metric",
+    "mean",
+    "se",
+    "n_seeds",
+    "thesis_mean",
+    "thesis_se",
+    "thesis_seeds",
+    "n_runs",
+    "n_unfinished",
+]
+AGGREGATE_COLUMNS = [
+    "statistic",
+    "algorithm",
+    "regime",
+    "estimate",
+    "ci_low",
+    "ci_high",
+    "n_tasks",
+    "n_runs",
+    "tasks",
+    "normalisation",
+]
 
 
 def _observability_order(values) -> list[str]:
@@ -55,25 +77,35 @@ def table_frame(runset: RunSet) -> pd.DataFrame:
     ours = {}
     for key, group in runs.groupby(["task", "algorithm", "observability"], sort=True):
         mean, se, n = mean_se(group["last40"].to_numpy(float))
-        ours[key] = {"metric": group["metric"].iloc[0], "mean": mean, "se": se, "n_seeds": n,
-                     "n_runs": len(group), "n_unfinished": int((~group["finished"]).sum())}
+        ours[key] = {
+            "metric": group["metric"].iloc[0],
+            "mean": mean,
+            "se": se,
+            "n_seeds": n,
+            "n_runs": len(group),
+            "n_unfinished": int((~group["finished"]).sum()),
+        }
     theirs = {(r.task, r.algorithm, r.observability): r for r in thesis.itertuples()}
     rows = []
     for key in sorted(set(ours) | set(theirs)):
         task, algorithm, observability = key
         mine, ref = ours.get(key), theirs.get(key)
-        rows.append({
-            "task": task, "algorithm": algorithm, "observability": observability,
-            "metric": mine["metric"] if mine else ref.metric,
-            "mean": mine["mean"] if mine else math.nan,
-            "se": mine["se"] if mine else math.nan,
-            "n_seeds": mine["n_seeds"] if mine else 0,
-            "thesis_mean": ref.mean if ref is not None else math.nan,
-            "thesis_se": ref.se if ref is not None else math.nan,
-            "thesis_seeds": int(ref.seeds) if ref is not None else 0,
-            "n_runs": mine["n_runs"] if mine else 0,
-            "n_unfinished": mine["n_unfinished"] if mine else 0,
-        })
+        rows.append(
+            {
+                "task": task,
+                "algorithm": algorithm,
+                "observability": observability,
+                "metric": mine["metric"] if mine else ref.metric,
+                "mean": mine["mean"] if mine else math.nan,
+                "se": mine["se"] if mine else math.nan,
+                "n_seeds": mine["n_seeds"] if mine else 0,
+                "thesis_mean": ref.mean if ref is not None else math.nan,
+                "thesis_se": ref.se if ref is not None else math.nan,
+                "thesis_seeds": int(ref.seeds) if ref is not None else 0,
+                "n_runs": mine["n_runs"] if mine else 0,
+                "n_unfinished": mine["n_unfinished"] if mine else 0,
+            }
+        )
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
 
 
@@ -111,25 +143,45 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
         group = groups[(algo, regime)]
         scores = _by_task(group)
         estimate, low, high = stratified_iqm(scores, n_boot=n_boot, seed=seed)
-        rows.append({"statistic": "iqm", "algorithm": group["algorithm"].iloc[0],
-                     "regime": regime, "estimate": estimate, "ci_low": low, "ci_high": high,
-                     "n_tasks": len(scores), "n_runs": len(group),
-                     "tasks": ";".join(scores), "normalisation": "minmax_per_task"})
+        rows.append(
+            {
+                "statistic": "iqm",
+                "algorithm": group["algorithm"].iloc[0],
+                "regime": regime,
+                "estimate": estimate,
+                "ci_low": low,
+                "ci_high": high,
+                "n_tasks": len(scores),
+                "n_runs": len(group),
+                "tasks": ";".join(scores),
+                "normalisation": "minmax_per_task",
+            }
+        )
     for algo in sorted(runs["algo"].unique()):
         guided = runs[(runs["algo"] == algo) & (runs["regime"] == "guided")]
         partial = runs[(runs["algo"] == algo) & (runs["regime"] == "partial")]
         if guided.empty or partial.empty:
             continue
         estimate, low, high, tasks = stratified_probability_of_improvement(
-            _by_task(guided), _by_task(partial), n_boot=n_boot, seed=seed)
+            _by_task(guided), _by_task(partial), n_boot=n_boot, seed=seed
+        )
         if not tasks:
             continue
         used = pd.concat([guided, partial])
-        rows.append({"statistic": "probability_of_improvement", "algorithm": algo.upper(),
-                     "regime": "guided>partial", "estimate": estimate, "ci_low": low,
-                     "ci_high": high, "n_tasks": len(tasks),
-                     "n_runs": int(used["task"].isin(tasks).sum()), "tasks": ";".join(tasks),
-                     "normalisation": "none (rank-based)"})
+        rows.append(
+            {
+                "statistic": "probability_of_improvement",
+                "algorithm": algo.upper(),
+                "regime": "guided>partial",
+                "estimate": estimate,
+                "ci_low": low,
+                "ci_high": high,
+                "n_tasks": len(tasks),
+                "n_runs": int(used["task"].isin(tasks).sum()),
+                "tasks": ";".join(tasks),
+                "normalisation": "none (rank-based)",
+            }
+        )
     return pd.DataFrame(rows, columns=AGGREGATE_COLUMNS)
 
 
@@ -159,8 +211,9 @@ def _thesis_cell(row) -> str:
     return f"{_num(row['thesis_mean'])} ± {_num(row['thesis_se'])}"
 
 
-def _task_section(task: str, table: pd.DataFrame, runs: pd.DataFrame,
-                  figures: dict[str, list[Path]], out: Path) -> list[str]:
+def _task_section(
+    task: str, table: pd.DataFrame, runs: pd.DataFrame, figures: dict[str, list[Path]], out: Path
+) -> list[str]:
     rows = table[table["task"] == task]
     task_runs = runs[runs["task"] == task]
     observabilities = _observability_order(rows["observability"])
@@ -195,37 +248,56 @@ def _task_section(task: str, table: pd.DataFrame, runs: pd.DataFrame,
 
 
 def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
-    lines = ["## Aggregate across tasks", "",
-             (f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATION}. "
-             "The IQM (interquartile mean, the mean of the middle 50% of runs pooled over "
-             "tasks) and its 95% CI come from a stratified bootstrap that resamples the seeds "
-             "within each task (Agarwal et al. 2021). Groups that ran on different tasks are "
-             "not directly comparable; see the task list."), ""]
+    lines = [
+        "## Aggregate across tasks",
+        "",
+        (
+            f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATION}. "
+            "The IQM (interquartile mean, the mean of the middle 50% of runs pooled over "
+            "tasks) and its 95% CI come from a stratified bootstrap that resamples the seeds "
+            "within each task (Agarwal et al. 2021). Groups that ran on different tasks are "
+            "not directly comparable; see the task list."
+        ),
+        "",
+    ]
     iqm_rows = aggregate[aggregate["statistic"] == "iqm"]
     if iqm_rows.empty:
         lines += ["No run has episodes yet.", ""]
     else:
-        lines += ["| Algorithm | Regime | IQM | 95% CI | Tasks | Runs |",
-                  "|---|---|---|---|---|---|"]
+        lines += [
+            "| Algorithm | Regime | IQM | 95% CI | Tasks | Runs |",
+            "|---|---|---|---|---|---|",
+        ]
         for r in iqm_rows.itertuples():
-            lines.append(f"| {r.algorithm} | {r.regime} | {r.estimate:.3f} | "
-                         f"[{r.ci_low:.3f}, {r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | "
-                         f"{r.n_runs} |")
+            lines.append(
+                f"| {r.algorithm} | {r.regime} | {r.estimate:.3f} | "
+                f"[{r.ci_low:.3f}, {r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | "
+                f"{r.n_runs} |"
+            )
         lines.append("")
-    lines += ["### Probability of improvement, guided over partial", "",
-              ("P(X > Y) of a guided run X over a partial run Y of the same algorithm and task "
-              "(Mann-Whitney: each pair counts 1 if X > Y, 1/2 if tied), averaged over the tasks "
-              "where both exist; 95% CI from a stratified bootstrap. 0.5 means no difference."),
-              ""]
+    lines += [
+        "### Probability of improvement, guided over partial",
+        "",
+        (
+            "P(X > Y) of a guided run X over a partial run Y of the same algorithm and task "
+            "(Mann-Whitney: each pair counts 1 if X > Y, 1/2 if tied), averaged over the tasks "
+            "where both exist; 95% CI from a stratified bootstrap. 0.5 means no difference."
+        ),
+        "",
+    ]
     poi = aggregate[aggregate["statistic"] == "probability_of_improvement"]
     if poi.empty:
         lines += ["No algorithm has both guided and partial runs on a common task.", ""]
     else:
-        lines += ["| Algorithm | P(guided > partial) | 95% CI | Tasks | Runs |",
-                  "|---|---|---|---|---|"]
+        lines += [
+            "| Algorithm | P(guided > partial) | 95% CI | Tasks | Runs |",
+            "|---|---|---|---|---|",
+        ]
         for r in poi.itertuples():
-            lines.append(f"| {r.algorithm} | {r.estimate:.3f} | [{r.ci_low:.3f}, "
-                         f"{r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | {r.n_runs} |")
+            lines.append(
+                f"| {r.algorithm} | {r.estimate:.3f} | [{r.ci_low:.3f}, "
+                f"{r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | {r.n_runs} |"
+            )
         lines.append("")
     return lines
 
@@ -236,27 +308,37 @@ def _runs_section(runs: pd.DataFrame, out: Path) -> list[str]:
     if unfinished.empty:
         lines += ["Every run finished (has `summary.json`).", ""]
     else:
-        lines += [(f"⚠ {len(unfinished)} unfinished run(s) (no `summary.json`); they are in the "
-                  "tables and curves as far as they got:"), "",
-                  "| Run | Task | Algorithm | Observability | Seed | Steps | Budget | Episodes |",
-                  "|---|---|---|---|---|---|---|---|"]
+        lines += [
+            (
+                f"⚠ {len(unfinished)} unfinished run(s) (no `summary.json`); they are in the "
+                "tables and curves as far as they got:"
+            ),
+            "",
+            "| Run | Task | Algorithm | Observability | Seed | Steps | Budget | Episodes |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
         for r in unfinished.itertuples():
             budget = "?" if r.budget is None or pd.isna(r.budget) else f"{int(r.budget)}"
-            lines.append(f"| `{Path(os.path.relpath(r.path, out)).as_posix()}` | {r.task} | "
-                         f"{r.algorithm} | {r.observability} | {r.seed} | {int(r.steps)} | "
-                         f"{budget} | {r.episodes} |")
+            lines.append(
+                f"| `{Path(os.path.relpath(r.path, out)).as_posix()}` | {r.task} | "
+                f"{r.algorithm} | {r.observability} | {r.seed} | {int(r.steps)} | "
+                f"{budget} | {r.episodes} |"
+            )
         lines.append("")
     dup = runs.groupby(["task", "algorithm", "observability", "seed"]).size()
     dup = dup[dup > 1]
     if len(dup):
-        lines += ["⚠ Repeated seeds (each run counts as one sample): "
-                  + "; ".join(f"{t} {a} {o} seed {s} ×{n}" for (t, a, o, s), n in dup.items()),
-                  ""]
+        lines += [
+            "⚠ Repeated seeds (each run counts as one sample): "
+            + "; ".join(f"{t} {a} {o} seed {s} ×{n}" for (t, a, o, s), n in dup.items()),
+            "",
+        ]
     return lines
 
 
-def build_report(paths: list[str | Path], out: str | Path, n_boot: int = N_BOOT,
-                 seed: int = 0) -> Path:
+def build_report(
+    paths: list[str | Path], out: str | Path, n_boot: int = N_BOOT, seed: int = 0
+) -> Path:
     """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
 
     Writes ``report.md`` (per-task tables of ours beside the thesis's numbers, figures,
@@ -290,16 +372,24 @@ def build_report(paths: list[str | Path], out: str | Path, n_boot: int = N_BOOT,
     runs = runset.runs
     n_unfinished = int((~runs["finished"]).sum())
     lines = [
-        "# guided_rl report", "",
-        (f"{len(runs)} runs ({len(runs) - n_unfinished} finished, {n_unfinished} unfinished) "
-        f"on {runs['task'].nunique()} task(s). Bootstrap: {n_boot} resamples, seed {seed}."), "",
-        (f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
-        "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "
-        "error std(ddof=1)/sqrt(seeds), as in the thesis's tables 4.4-4.6. Guided runs are "
-        "`<ALGO>-guided` under the partial (noisy) observability. Figures: learning curve (top) "
-        "and entropy (bottom), full observations left and partial right; shaded: bootstrapped "
-        "95% CI of the mean over seeds."), "",
-        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv).", "",
+        "# guided_rl report",
+        "",
+        (
+            f"{len(runs)} runs ({len(runs) - n_unfinished} finished, {n_unfinished} unfinished) "
+            f"on {runs['task'].nunique()} task(s). Bootstrap: {n_boot} resamples, seed {seed}."
+        ),
+        "",
+        (
+            f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
+            "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "
+            "error std(ddof=1)/sqrt(seeds), as in the thesis's tables 4.4-4.6. Guided runs are "
+            "`<ALGO>-guided` under the partial (noisy) observability. Figures: learning curve (top) "
+            "and entropy (bottom), full observations left and partial right; shaded: bootstrapped "
+            "95% CI of the mean over seeds."
+        ),
+        "",
+        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv).",
+        "",
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out)

@@ -41,8 +41,7 @@ __all__ = [
 LAST_N = 40
 """Episodes in the thesis's table metric and learning curve (the last 40 training episodes)."""
 
-MUJOCO_TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer",
-                "Walker2d")
+MUJOCO_TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
 """The masked MuJoCo tasks, whose ``-POMDP`` suffix the thesis drops."""
 
 REGIMES = ("full", "partial", "guided")
@@ -88,8 +87,17 @@ def thesis_labels(task_id: str, algo: str, regime: str) -> tuple[str, str, str]:
     return task, algorithm, observability
 
 
-_THESIS_COLUMNS = ("table", "task", "observability", "algorithm", "mean", "se", "seeds",
-                   "steps", "metric")
+_THESIS_COLUMNS = (
+    "table",
+    "task",
+    "observability",
+    "algorithm",
+    "mean",
+    "se",
+    "seeds",
+    "steps",
+    "metric",
+)
 
 
 @lru_cache(maxsize=1)
@@ -270,8 +278,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     config = _load_config(folder / "config.json")
     finished = (folder / "summary.json").is_file()
     summary = _read_json(folder / "summary.json") if finished else {}
-    task, algorithm, observability = thesis_labels(config["task"], config["algo"],
-                                                   config["regime"])
+    task, algorithm, observability = thesis_labels(config["task"], config["algo"], config["regime"])
     metric = task_metric(task)
 
     episodes_path = folder / "episodes.csv"
@@ -282,8 +289,11 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     else:  # training has not logged anything yet
         episodes = pd.DataFrame({c: pd.Series(dtype=float) for c in _EPISODE_COLUMNS})
     progress_path = folder / "progress.csv"
-    progress = (_read_csv(progress_path, _PROGRESS_COLUMNS) if progress_path.is_file()
-                else pd.DataFrame({c: pd.Series(dtype=float) for c in _PROGRESS_COLUMNS}))
+    progress = (
+        _read_csv(progress_path, _PROGRESS_COLUMNS)
+        if progress_path.is_file()
+        else pd.DataFrame({c: pd.Series(dtype=float) for c in _PROGRESS_COLUMNS})
+    )
 
     values = episodes[metric].to_numpy(dtype=float)
     episodes["curve"] = last_n_series(values)

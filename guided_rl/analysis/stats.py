@@ -59,8 +59,9 @@ def _resample_indices(rng: np.random.Generator, n: int, n_boot: int) -> np.ndarr
     return rng.integers(0, n, size=(n_boot, n))
 
 
-def bootstrap_ci(values: Sequence[float] | np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
-                 alpha: float = ALPHA) -> tuple[float, float]:
+def bootstrap_ci(
+    values: Sequence[float] | np.ndarray, n_boot: int = N_BOOT, seed: int = 0, alpha: float = ALPHA
+) -> tuple[float, float]:
     """Percentile bootstrap ``(low, high)`` ``1 - alpha`` confidence interval of the mean.
 
     Draws ``n_boot`` resamples of the finite values with replacement using
@@ -78,8 +79,9 @@ def bootstrap_ci(values: Sequence[float] | np.ndarray, n_boot: int = N_BOOT, see
     return float(low), float(high)
 
 
-def bootstrap_curve(curves: np.ndarray, n_boot: int = N_BOOT, seed: int = 0,
-                    alpha: float = ALPHA) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def bootstrap_curve(
+    curves: np.ndarray, n_boot: int = N_BOOT, seed: int = 0, alpha: float = ALPHA
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean and percentile-bootstrap band over seeds of curves on a common grid.
 
     Args:
@@ -130,8 +132,9 @@ def iqm(values: Sequence[float] | np.ndarray) -> float:
     return float(sps.trim_mean(x, 0.25)) if x.size else float("nan")
 
 
-def probability_of_improvement(x: Sequence[float] | np.ndarray,
-                               y: Sequence[float] | np.ndarray) -> float:
+def probability_of_improvement(
+    x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray
+) -> float:
     """``P(X > Y)`` of one task: the Mann-Whitney U statistic over ``len(x) * len(y)``.
 
     Every pair ``(x_i, y_j)`` counts 1 when ``x_i > y_j``, 1/2 when tied, 0 otherwise.
@@ -169,8 +172,9 @@ def _finite_tasks(scores: Mapping[str, Sequence[float]]) -> dict[str, np.ndarray
     return out
 
 
-def stratified_iqm(scores: Mapping[str, Sequence[float]], n_boot: int = N_BOOT, seed: int = 0,
-                   alpha: float = ALPHA) -> tuple[float, float, float]:
+def stratified_iqm(
+    scores: Mapping[str, Sequence[float]], n_boot: int = N_BOOT, seed: int = 0, alpha: float = ALPHA
+) -> tuple[float, float, float]:
     """IQM of all runs pooled over tasks with a stratified-bootstrap CI.
 
     Args:
@@ -194,8 +198,11 @@ def stratified_iqm(scores: Mapping[str, Sequence[float]], n_boot: int = N_BOOT, 
 
 
 def stratified_probability_of_improvement(
-    x_scores: Mapping[str, Sequence[float]], y_scores: Mapping[str, Sequence[float]],
-    n_boot: int = N_BOOT, seed: int = 0, alpha: float = ALPHA,
+    x_scores: Mapping[str, Sequence[float]],
+    y_scores: Mapping[str, Sequence[float]],
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    alpha: float = ALPHA,
 ) -> tuple[float, float, float, list[str]]:
     """Average over tasks of ``P(X > Y)`` with a stratified-bootstrap CI.
 
@@ -214,16 +221,21 @@ def stratified_probability_of_improvement(
     boot = np.zeros(n_boot)
     for t in tasks:
         x, y = xs[t], ys[t]
-        boot += _poi_batch(x[_resample_indices(rng, x.size, n_boot)],
-                           y[_resample_indices(rng, y.size, n_boot)])
+        boot += _poi_batch(
+            x[_resample_indices(rng, x.size, n_boot)], y[_resample_indices(rng, y.size, n_boot)]
+        )
     boot /= len(tasks)
     low, high = np.percentile(boot, [100 * alpha / 2, 100 * (1 - alpha / 2)])
     return point, float(low), float(high), tasks
 
 
-def stratified_bootstrap_ci(scores: Mapping[str, Sequence[float]], statistic=iqm,
-                            n_boot: int = N_BOOT, seed: int = 0,
-                            alpha: float = ALPHA) -> tuple[float, float, float]:
+def stratified_bootstrap_ci(
+    scores: Mapping[str, Sequence[float]],
+    statistic=iqm,
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    alpha: float = ALPHA,
+) -> tuple[float, float, float]:
     """Any pooled ``statistic`` (default IQM) with a stratified-bootstrap percentile CI.
 
     Slower than :func:`stratified_iqm` (one call per resample) but general; for the IQM the

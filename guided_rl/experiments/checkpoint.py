@@ -71,7 +71,8 @@ class ReplayableEnv(gym.Wrapper):
         self._reset_seed = seed
         self._reset_options = copy.deepcopy(options)
         self._rng_states = (
-            {} if seed is not None
+            {}
+            if seed is not None
             else {p: copy.deepcopy(g.bit_generator.state) for p, g in _generators(self.env).items()}
         )
         self._actions = []
@@ -117,8 +118,14 @@ def _layers(env: gym.Env):
         env = env.env
 
 
-MONITOR_FIELDS = ("rewards", "needs_reset", "episode_returns", "episode_lengths", "episode_times",
-                  "total_steps")
+MONITOR_FIELDS = (
+    "rewards",
+    "needs_reset",
+    "episode_returns",
+    "episode_lengths",
+    "episode_times",
+    "total_steps",
+)
 
 
 def env_state(env: gym.Env) -> dict[str, Any]:
@@ -196,7 +203,7 @@ def read_checkpoint(path: Path) -> dict[str, Any]:
         raise ValueError(f"cannot read checkpoint {path}: {err}") from None
     if not data.startswith(MAGIC):
         raise ValueError(f"checkpoint {path} is corrupt or not a guided_rl checkpoint (bad header)")
-    rest = data[len(MAGIC):]
+    rest = data[len(MAGIC) :]
     digest, sep, body = rest.partition(b"\n")
     if not sep or hashlib.sha256(body).hexdigest().encode() != digest:
         raise ValueError(f"checkpoint {path} is corrupt or half-written (checksum mismatch)")
@@ -264,7 +271,9 @@ class Checkpointer(BaseCallback):
             "config": self.config,
             "num_timesteps": model.num_timesteps,
             "model": buffer.getvalue(),
-            "replay_buffer": None if replay is None else pickle.dumps(replay, pickle.HIGHEST_PROTOCOL),
+            "replay_buffer": None
+            if replay is None
+            else pickle.dumps(replay, pickle.HIGHEST_PROTOCOL),
             "envs": [env_state(env) for env in self.training_env.envs],
             "rng": rng_state(model),
             "callbacks": callbacks,

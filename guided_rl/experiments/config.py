@@ -90,8 +90,15 @@ class TrainConfig:
                 f"unknown regime {self.regime!r}{_suggest(self.regime, REGIMES)}; "
                 f"expected one of {REGIMES}"
             )
-        for name in ("steps", "n_envs", "threads", "progress_interval", "checkpoint_interval",
-                     "eval_interval", "eval_episodes"):
+        for name in (
+            "steps",
+            "n_envs",
+            "threads",
+            "progress_interval",
+            "checkpoint_interval",
+            "eval_interval",
+            "eval_episodes",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
@@ -130,13 +137,13 @@ class TrainConfig:
     # Fields that change how a run is shown or checkpointed, not what it computes.
     PRESENTATION = ("progress_bar",)
 
-    def differences(self, other: "TrainConfig") -> list[str]:
+    def differences(self, other: TrainConfig) -> list[str]:
         """Names of the fields (other than presentation ones) where ``other`` differs."""
         mine, theirs = self.to_dict(), other.to_dict()
         return [k for k in mine if k not in self.PRESENTATION and mine[k] != theirs[k]]
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "TrainConfig":
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
         """Build from a mapping; an unknown key is an error naming it (config typos)."""
         names = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in data if k not in names]
@@ -149,7 +156,7 @@ class TrainConfig:
         return cls(**data)
 
     @classmethod
-    def load(cls, path: str | Path) -> "TrainConfig":
+    def load(cls, path: str | Path) -> TrainConfig:
         path = Path(path)
         try:
             data = json.loads(path.read_text())

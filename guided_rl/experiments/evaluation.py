@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import random
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -13,12 +13,20 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from guided_rl.experiments.logging import CsvLog
 
-EVAL_FIELDS = ("step", "policy", "episodes", "mean_return", "std_return",
-               "mean_discounted_return", "mean_length")
+EVAL_FIELDS = (
+    "step",
+    "policy",
+    "episodes",
+    "mean_return",
+    "std_return",
+    "mean_discounted_return",
+    "mean_length",
+)
 
 
-def evaluate(model, env: gym.Env, episodes: int, deterministic: bool, seed: int,
-             gamma: float = 0.95) -> dict[str, float]:
+def evaluate(
+    model, env: gym.Env, episodes: int, deterministic: bool, seed: int, gamma: float = 0.95
+) -> dict[str, float]:
     """Run ``episodes`` episodes of ``model`` on ``env`` (seeded ``seed``, ``seed + 1``, ...)."""
     returns, discounted, lengths = [], [], []
     for i in range(episodes):
@@ -51,8 +59,15 @@ class PeriodicEvaluation(BaseCallback):
     exactly like one without, and a resumed run evaluates at the same points.
     """
 
-    def __init__(self, run_dir: Path, make_env: Callable[[], gym.Env], interval: int,
-                 episodes: int, seed: int, gamma: float = 0.95):
+    def __init__(
+        self,
+        run_dir: Path,
+        make_env: Callable[[], gym.Env],
+        interval: int,
+        episodes: int,
+        seed: int,
+        gamma: float = 0.95,
+    ):
         super().__init__()
         self.run_dir = Path(run_dir)
         self.make_env = make_env
@@ -85,8 +100,14 @@ class PeriodicEvaluation(BaseCallback):
         saved = torch.get_rng_state(), np.random.get_state(), random.getstate()
         # Each evaluation sees the same fixed episodes: seeds depend on the run seed only.
         for policy, deterministic in (("deterministic", True), ("stochastic", False)):
-            result = evaluate(self.model, self._env, self.episodes, deterministic,
-                              seed=10_000 + 1000 * self.seed, gamma=self.gamma)
+            result = evaluate(
+                self.model,
+                self._env,
+                self.episodes,
+                deterministic,
+                seed=10_000 + 1000 * self.seed,
+                gamma=self.gamma,
+            )
             self._log.write({"step": self.num_timesteps, "policy": policy, **result})
             self.logger.record(f"eval/{policy}_return", result["mean_return"])
         torch.set_rng_state(saved[0])

@@ -6,8 +6,8 @@ Rows are flushed as they are written, so an interrupted run keeps every finished
 from __future__ import annotations
 
 import csv
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch as th
@@ -17,8 +17,15 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from guided_rl.guidance.callback import partial_count
 
 EPISODE_FIELDS = ("step", "return", "discounted_return", "length", "full_share", "p_full")
-PROGRESS_FIELDS = ("step", "iteration", "p_full", "full_share", "entropy", "last40_return",
-                   "last40_discounted_return")
+PROGRESS_FIELDS = (
+    "step",
+    "iteration",
+    "p_full",
+    "full_share",
+    "entropy",
+    "last40_return",
+    "last40_discounted_return",
+)
 
 
 class CsvLog:
@@ -72,8 +79,13 @@ class RunLogger(BaseCallback):
         progress_interval: off-policy only, steps between progress rows.
     """
 
-    def __init__(self, run_dir: Path, p_full: Callable[[], float], report_gamma: float = 0.95,
-                 progress_interval: int = 5000):
+    def __init__(
+        self,
+        run_dir: Path,
+        p_full: Callable[[], float],
+        report_gamma: float = 0.95,
+        progress_interval: int = 5000,
+    ):
         super().__init__()
         self.run_dir = Path(run_dir)
         self._p_full = p_full
@@ -86,8 +98,11 @@ class RunLogger(BaseCallback):
     def get_state(self) -> dict:
         """Running sums of the unfinished episodes and the row counts (for checkpoints)."""
         return {
-            "ret": self._ret.copy(), "disc": self._disc.copy(), "discount": self._discount.copy(),
-            "len": self._len.copy(), "next_progress": self._next_progress,
+            "ret": self._ret.copy(),
+            "disc": self._disc.copy(),
+            "discount": self._discount.copy(),
+            "len": self._len.copy(),
+            "next_progress": self._next_progress,
             "rows": {"episodes.csv": self._episodes.rows, "progress.csv": self._progress.rows},
         }
 
@@ -127,14 +142,16 @@ class RunLogger(BaseCallback):
         self._len += 1
         for i in np.flatnonzero(dones):
             episode = infos[i].get("grl_episode", {})
-            self._episodes.write({
-                "step": self.num_timesteps,
-                "return": float(self._ret[i]),
-                "discounted_return": float(self._disc[i]),
-                "length": int(self._len[i]),
-                "full_share": episode.get("full_share", float("nan")),
-                "p_full": self._p_full(),
-            })
+            self._episodes.write(
+                {
+                    "step": self.num_timesteps,
+                    "return": float(self._ret[i]),
+                    "discounted_return": float(self._disc[i]),
+                    "length": int(self._len[i]),
+                    "full_share": episode.get("full_share", float("nan")),
+                    "p_full": self._p_full(),
+                }
+            )
             self.returns.append(float(self._ret[i]))
             self.discounted_returns.append(float(self._disc[i]))
             self._ret[i] = self._disc[i] = 0.0
@@ -144,7 +161,7 @@ class RunLogger(BaseCallback):
             self._next_progress += self.progress_interval
             buffer = self.model.replay_buffer
             size = buffer.buffer_size if buffer.full else buffer.pos
-            recent = buffer.observations[max(0, size - 1000): size].reshape(-1, *buffer.obs_shape)
+            recent = buffer.observations[max(0, size - 1000) : size].reshape(-1, *buffer.obs_shape)
             full_share = getattr(buffer, "full_share", self._p_full())
             self._write_progress(recent, self.num_timesteps // self.progress_interval, full_share)
         return True
@@ -165,15 +182,17 @@ class RunLogger(BaseCallback):
     def _write_progress(self, observations: np.ndarray, iteration: int, full_share: float) -> None:
         entropy = policy_entropy(self.model, observations) if len(observations) else float("nan")
         self.logger.record("rollout/policy_entropy", entropy)
-        self._progress.write({
-            "step": self.num_timesteps,
-            "iteration": iteration,
-            "p_full": self._p_full(),
-            "full_share": full_share,
-            "entropy": entropy,
-            "last40_return": last40(self.returns),
-            "last40_discounted_return": last40(self.discounted_returns),
-        })
+        self._progress.write(
+            {
+                "step": self.num_timesteps,
+                "iteration": iteration,
+                "p_full": self._p_full(),
+                "full_share": full_share,
+                "entropy": entropy,
+                "last40_return": last40(self.returns),
+                "last40_discounted_return": last40(self.discounted_returns),
+            }
+        )
 
     def _on_training_end(self) -> None:
         self._episodes.close()

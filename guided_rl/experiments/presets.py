@@ -36,9 +36,16 @@ class Preset:
     cells: tuple[Cell, ...]
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
-    def runs(self, seeds: int | None = None, steps_scale: float = 1.0, seed_start: int = 0,
-             tasks: list[str] | None = None, algos: list[str] | None = None,
-             regimes: list[str] | None = None, **overrides: Any) -> list[TrainConfig]:
+    def runs(
+        self,
+        seeds: int | None = None,
+        steps_scale: float = 1.0,
+        seed_start: int = 0,
+        tasks: list[str] | None = None,
+        algos: list[str] | None = None,
+        regimes: list[str] | None = None,
+        **overrides: Any,
+    ) -> list[TrainConfig]:
         """The preset's run configs; ``seeds`` replaces every cell's seed count."""
         if not (math.isfinite(steps_scale) and steps_scale > 0):
             raise ValueError(f"--steps-scale must be a positive number, got {steps_scale}")
@@ -49,12 +56,20 @@ class Preset:
             for cell in self.cells:
                 if (algos and cell.algo not in algos) or (regimes and cell.regime not in regimes):
                     continue
-                for seed in range(seed_start, seed_start + (cell.seeds if seeds is None else seeds)):
-                    configs.append(TrainConfig(
-                        task=task, algo=cell.algo, regime=cell.regime,
-                        steps=max(1, int(round(budget * steps_scale))), seed=seed,
-                        env_kwargs=dict(self.env_kwargs), **overrides,
-                    ))
+                for seed in range(
+                    seed_start, seed_start + (cell.seeds if seeds is None else seeds)
+                ):
+                    configs.append(
+                        TrainConfig(
+                            task=task,
+                            algo=cell.algo,
+                            regime=cell.regime,
+                            steps=max(1, int(round(budget * steps_scale))),
+                            seed=seed,
+                            env_kwargs=dict(self.env_kwargs),
+                            **overrides,
+                        )
+                    )
         if not configs:
             raise ValueError(f"the filters select no run of preset {self.name!r}")
         return configs
@@ -66,8 +81,12 @@ def short_name(task: str) -> str:
     return name[:-3] if name.endswith("-v0") else name
 
 
-def _cells(full: tuple[str, ...], partial: tuple[str, ...], guided: tuple[str, ...],
-           seeds: dict[str, int] | None = None) -> tuple[Cell, ...]:
+def _cells(
+    full: tuple[str, ...],
+    partial: tuple[str, ...],
+    guided: tuple[str, ...],
+    seeds: dict[str, int] | None = None,
+) -> tuple[Cell, ...]:
     seeds = seeds or {}
     return tuple(
         [Cell(a, "full", seeds.get(a, 50)) for a in full]
@@ -83,16 +102,21 @@ PRESETS: dict[str, Preset] = {
             "table4.4",
             "LunarLander-POMDP, full and partial: COPOS, COPOS-guided, PPO, SAC (20 seeds), TRPO; 5M steps",
             {"guided_rl/LunarLander-POMDP-v0": 5_000_000},
-            _cells(("copos", "ppo", "sac", "trpo"), ("copos", "ppo", "sac", "trpo"), ("copos",),
-                   seeds={"sac": 20}),
+            _cells(
+                ("copos", "ppo", "sac", "trpo"),
+                ("copos", "ppo", "sac", "trpo"),
+                ("copos",),
+                seeds={"sac": 20},
+            ),
         ),
         Preset(
             "table4.5",
             "Six MuJoCo tasks (v4: the thesis's v2 layouts), full and partial: COPOS, COPOS-guided, "
             "PPO, SAC, SAC-guided, TRPO; 1M steps",
             {f"guided_rl/{t}-POMDP-v0": 1_000_000 for t in MUJOCO},
-            _cells(("copos", "ppo", "sac", "trpo"), ("copos", "ppo", "sac", "trpo"),
-                   ("copos", "sac")),
+            _cells(
+                ("copos", "ppo", "sac", "trpo"), ("copos", "ppo", "sac", "trpo"), ("copos", "sac")
+            ),
             env_kwargs={"version": "v4"},
         ),
         Preset(

@@ -13,9 +13,9 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.presets import short_name
@@ -38,8 +38,10 @@ class SweepRun:
 def plan(configs: list[TrainConfig], out: Path) -> list[SweepRun]:
     # Seed-major order: every cell gets its first seeds early, so a partial sweep is comparable.
     ordered = sorted(enumerate(configs), key=lambda ic: (ic[1].seed, ic[0]))
-    runs = [SweepRun(c, out / short_name(c.task) / f"{c.algo}-{c.regime}" / f"seed{c.seed}")
-            for _, c in ordered]
+    runs = [
+        SweepRun(c, out / short_name(c.task) / f"{c.algo}-{c.regime}" / f"seed{c.seed}")
+        for _, c in ordered
+    ]
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise ValueError("the sweep lists the same task/algo/regime/seed twice")
@@ -50,9 +52,14 @@ def _print(msg: str) -> None:
     print(msg, flush=True)
 
 
-def run_sweep(configs: list[TrainConfig], out: str | Path, workers: int = 2,
-              backend: str = "local", address: str | None = None,
-              echo: Callable[[str], None] = _print) -> dict[str, str]:
+def run_sweep(
+    configs: list[TrainConfig],
+    out: str | Path,
+    workers: int = 2,
+    backend: str = "local",
+    address: str | None = None,
+    echo: Callable[[str], None] = _print,
+) -> dict[str, str]:
     """Run every config; return ``{run name: "finished" | "failed: ..."}``.
 
     ``local``: at most ``workers`` processes at a time on this machine. ``ray``: one Ray task
@@ -75,26 +82,33 @@ def run_sweep(configs: list[TrainConfig], out: str | Path, workers: int = 2,
     todo = [r for r in runs if run_state(r.out) != "finished"]
     status = {r.name: "finished" for r in runs if r not in todo}
     resumable = sum(run_state(r.out) == "resumable" for r in todo)
-    echo(f"grl sweep: {len(runs)} runs, {len(status)} finished, {len(todo)} to do "
-         f"({resumable} to resume), backend {backend}")
+    echo(
+        f"grl sweep: {len(runs)} runs, {len(status)} finished, {len(todo)} to do "
+        f"({resumable} to resume), backend {backend}"
+    )
     if todo:
         runner = _run_local if backend == "local" else _run_ray
         runner(todo, workers, address, status, len(runs), echo, out)
     failed = [n for n, s in status.items() if s != "finished"]
-    echo(f"grl sweep: {len(runs) - len(failed)}/{len(runs)} finished"
-         + (f"; {len(failed)} failed, rerun the same command to resume them" if failed else ""))
+    echo(
+        f"grl sweep: {len(runs) - len(failed)}/{len(runs)} finished"
+        + (f"; {len(failed)} failed, rerun the same command to resume them" if failed else "")
+    )
     return status
 
 
-def _progress(status: dict[str, str], total: int, name: str, outcome: str, started: float,
-              echo) -> None:
+def _progress(
+    status: dict[str, str], total: int, name: str, outcome: str, started: float, echo
+) -> None:
     done = sum(s == "finished" for s in status.values())
     echo(f"[{done}/{total}] {name}: {outcome} ({time.perf_counter() - started:.0f} s)")
 
 
 def _summary_text(run: SweepRun) -> str:
     summary = json.loads((run.out / "summary.json").read_text())
-    value = summary["last40_discounted_return" if "RockSample" in run.config.task else "last40_return"]
+    value = summary[
+        "last40_discounted_return" if "RockSample" in run.config.task else "last40_return"
+    ]
     return f"last-40 {value:.3f}"
 
 
@@ -113,9 +127,19 @@ def _run_local(todo: list[SweepRun], workers: int, address, status, total, echo,
             run.out.parent.mkdir(parents=True, exist_ok=True)
             with open(log, "ab") as handle:
                 proc = subprocess.Popen(
-                    [sys.executable, "-m", "guided_rl.cli", "train", "--config", str(cfg),
-                     "--no-progress", "--out", str(run.out)],
-                    stdout=handle, stderr=subprocess.STDOUT,
+                    [
+                        sys.executable,
+                        "-m",
+                        "guided_rl.cli",
+                        "train",
+                        "--config",
+                        str(cfg),
+                        "--no-progress",
+                        "--out",
+                        str(run.out),
+                    ],
+                    stdout=handle,
+                    stderr=subprocess.STDOUT,
                 )
             active[proc] = (run, time.perf_counter(), log)
         time.sleep(0.2)
@@ -162,8 +186,12 @@ def _run_ray(todo: list[SweepRun], workers: int, address, status, total, echo, o
         raise ValueError("the ray backend needs Ray: pip install 'guided-rl[ray]'") from None
     if address:
         check_ray_address(address)
-    ray.init(address=address, ignore_reinit_error=True, log_to_driver=False,
-             **({} if address else {"num_cpus": workers, "include_dashboard": False}))
+    ray.init(
+        address=address,
+        ignore_reinit_error=True,
+        log_to_driver=False,
+        **({} if address else {"num_cpus": workers, "include_dashboard": False}),
+    )
     try:
         # A killed worker is retried; the retry resumes the run from its last checkpoint.
         remote = ray.remote(num_cpus=1, max_retries=3)(_train_remote)

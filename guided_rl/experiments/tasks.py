@@ -39,7 +39,14 @@ TASK_DEFAULTS: dict[str, TaskDefaults] = {
     ),
     **{
         f"guided_rl/{name}-POMDP-v0": _MUJOCO
-        for name in ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
+        for name in (
+            "HalfCheetah",
+            "Hopper",
+            "InvertedDoublePendulum",
+            "Reacher",
+            "Swimmer",
+            "Walker2d",
+        )
     },
 }
 
@@ -55,4 +62,6 @@ def check_task_id(task: str) -> None:
         known = [t for t in gym.registry if t.startswith("guided_rl/")]
         close = difflib.get_close_matches(str(task), list(gym.registry), n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"unknown task {task!r}{hint}; guided_rl tasks: {', '.join(sorted(known))}")
+        raise ValueError(
+            f"unknown task {task!r}{hint}; guided_rl tasks: {', '.join(sorted(known))}"
+        )

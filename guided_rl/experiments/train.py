@@ -56,8 +56,9 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
 def make_env(config: TrainConfig, mode: str, record_transitions: bool = False) -> gym.Env:
     """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time)."""
     env = ReplayableEnv(gym.make(config.task, **config.env_kwargs))
-    env = HistoryObservation(env, mode=mode, record_transitions=record_transitions,
-                             **history_options(config))
+    env = HistoryObservation(
+        env, mode=mode, record_transitions=record_transitions, **history_options(config)
+    )
     return Monitor(env)
 
 
@@ -92,15 +93,20 @@ def build(config: TrainConfig):
     venv.seed(config.seed)
     action_space = venv.action_space
     if config.algo == "sac" and not isinstance(action_space, spaces.Box):
-        raise ValueError(f"sac needs a continuous (Box) action space; {config.task} has {action_space}")
+        raise ValueError(
+            f"sac needs a continuous (Box) action space; {config.task} has {action_space}"
+        )
     cls, kwargs = algorithm_kwargs(
-        config.algo, task_defaults(config.task), isinstance(action_space, spaces.Discrete),
+        config.algo,
+        task_defaults(config.task),
+        isinstance(action_space, spaces.Discrete),
         copy.deepcopy(config.algo_kwargs),  # SB3 adds keys to nested policy_kwargs in place
     )
     if record:
         kwargs["replay_buffer_class"] = GuidedReplayBuffer
         kwargs["replay_buffer_kwargs"] = {
-            **kwargs.get("replay_buffer_kwargs", {}), "mixing": config.replay_mixing
+            **kwargs.get("replay_buffer_kwargs", {}),
+            "mixing": config.replay_mixing,
         }
     with warnings.catch_warnings():
         # The thesis's batch 5000 is no multiple of its critic minibatch 64: that is intended.
@@ -123,17 +129,25 @@ def build(config: TrainConfig):
 
 
 def system_info() -> dict[str, Any]:
+    import subprocess
+
     import gymnasium
     import sb3_contrib
     import stable_baselines3
 
     import guided_rl
 
-    import subprocess
-
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).parent, timeout=5).stdout.strip() or None
+        commit = (
+            subprocess.run(
+                ["git", "rev-parse", "HEAD"],
+                capture_output=True,
+                text=True,
+                cwd=Path(__file__).parent,
+                timeout=5,
+            ).stdout.strip()
+            or None
+        )
     except (OSError, subprocess.SubprocessError):
         commit = None
     return {
@@ -149,8 +163,15 @@ def system_info() -> dict[str, Any]:
     }
 
 
-RUN_FILES = ("config.json", "episodes.csv", "progress.csv", "eval.csv", "model.zip",
-             "summary.json", CHECKPOINT_NAME)
+RUN_FILES = (
+    "config.json",
+    "episodes.csv",
+    "progress.csv",
+    "eval.csv",
+    "model.zip",
+    "summary.json",
+    CHECKPOINT_NAME,
+)
 
 
 def run_state(out: str | Path) -> str:
@@ -170,10 +191,12 @@ def _check_same_config(config: TrainConfig, out: Path) -> None:
     saved = TrainConfig.load(out / "config.json")
     diff = config.differences(saved)
     if diff:
-        details = ", ".join(f"{k}: folder has {getattr(saved, k)!r}, asked {getattr(config, k)!r}"
-                            for k in diff)
-        raise ValueError(f"{out} holds a run with a different config ({details}); "
-                         "choose another --out")
+        details = ", ".join(
+            f"{k}: folder has {getattr(saved, k)!r}, asked {getattr(config, k)!r}" for k in diff
+        )
+        raise ValueError(
+            f"{out} holds a run with a different config ({details}); choose another --out"
+        )
 
 
 def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -> dict[str, Any]:
@@ -214,18 +237,32 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
         (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
 
     logger = RunLogger(out, p_full, config.report_gamma, config.progress_interval)
-    evaluation = PeriodicEvaluation(out, lambda: make_test_env(config), config.eval_interval,
-                                    config.eval_episodes, config.seed, config.report_gamma)
-    checkpointer = Checkpointer(out / CHECKPOINT_NAME, config.checkpoint_interval,
-                                config.to_dict(), {"logger": logger, "evaluation": evaluation})
+    evaluation = PeriodicEvaluation(
+        out,
+        lambda: make_test_env(config),
+        config.eval_interval,
+        config.eval_episodes,
+        config.seed,
+        config.report_gamma,
+    )
+    checkpointer = Checkpointer(
+        out / CHECKPOINT_NAME,
+        config.checkpoint_interval,
+        config.to_dict(),
+        {"logger": logger, "evaluation": evaluation},
+    )
     if checkpoint is not None:
         model = _resume(model, venv, checkpoint, out, logger, evaluation, checkpointer)
     callbacks = [evaluation, checkpointer, *([guidance] if guidance else []), logger]
     remaining = config.steps - model.num_timesteps
     start = time.perf_counter()
     if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=callbacks, progress_bar=config.progress_bar,
-                    reset_num_timesteps=checkpoint is None)
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            progress_bar=config.progress_bar,
+            reset_num_timesteps=checkpoint is None,
+        )
     wall = time.perf_counter() - start
     model.save(out / "model.zip")
     venv.close()
@@ -256,12 +293,15 @@ def _resume(model, venv, checkpoint, out: Path, logger, evaluation, checkpointer
     for name, rows in checkpoint["rows"].items():
         truncate_csv(out / name, rows)
     # force_reset=False keeps the pending observation: the restored envs continue from it.
-    model = type(model).load(io.BytesIO(checkpoint["model"]), env=venv, device="cpu",
-                             force_reset=False)
+    model = type(model).load(
+        io.BytesIO(checkpoint["model"]), env=venv, device="cpu", force_reset=False
+    )
     if checkpoint["replay_buffer"] is not None:
         model.replay_buffer = pickle.loads(checkpoint["replay_buffer"])
     if len(checkpoint["envs"]) != venv.num_envs:
-        raise ValueError(f"checkpoint has {len(checkpoint['envs'])} envs, the config {venv.num_envs}")
+        raise ValueError(
+            f"checkpoint has {len(checkpoint['envs'])} envs, the config {venv.num_envs}"
+        )
     for env, state in zip(venv.envs, checkpoint["envs"]):
         restore_env_state(env, state)
     logger.resume_from(checkpoint["callbacks"]["logger"])

@@ -95,7 +95,9 @@ class GuidedReplayBuffer(ReplayBuffer):
             obs = np.stack([t["obs_full"] for t in transitions])
             next_obs = np.stack([t["next_full"] for t in transitions])
         else:
-            obs = np.stack([t["obs_full"] if f else t["obs_partial"] for t, f in zip(transitions, full)])
+            obs = np.stack(
+                [t["obs_full"] if f else t["obs_partial"] for t, f in zip(transitions, full)]
+            )
             next_obs = np.stack(
                 [t["next_full"] if f else t["next_partial"] for t, f in zip(transitions, full)]
             )
@@ -126,7 +128,9 @@ class GuidedReplayBuffer(ReplayBuffer):
             self._normalize_obs(obs, env),
             self.actions[batch_inds, env_indices, :],
             self._normalize_obs(next_obs, env),
-            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
+            (
+                self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+            ).reshape(-1, 1),
             self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
         )
         return ReplayBufferSamples(*tuple(map(self.to_torch, data)))

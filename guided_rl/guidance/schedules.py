@@ -58,7 +58,7 @@ class LinearSchedule(Schedule):
         self.decay = float(decay)
 
     @classmethod
-    def until(cls, end: float) -> "LinearSchedule":
+    def until(cls, end: float) -> LinearSchedule:
         """The linear schedule that reaches 0 at ``k = end``."""
         return cls(1.0 / _check_end(end))
 
@@ -87,7 +87,7 @@ class ExponentialSchedule(Schedule):
         self.end = None if end is None else _check_end(end)
 
     @classmethod
-    def until(cls, end: float, final: float = 0.01) -> "ExponentialSchedule":
+    def until(cls, end: float, final: float = 0.01) -> ExponentialSchedule:
         """Falls to ``final`` just before ``k = end`` and to 0 at ``end``."""
         if not 0 < final < 1:
             raise ValueError(f"exponential schedule final value must lie in (0, 1), got {final}")
@@ -115,7 +115,7 @@ class CosineSchedule(Schedule):
         self.end = _check_end(end)
 
     @classmethod
-    def until(cls, end: float) -> "CosineSchedule":
+    def until(cls, end: float) -> CosineSchedule:
         return cls(end)
 
     def __call__(self, k: float) -> float:

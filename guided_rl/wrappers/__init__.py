@@ -6,7 +6,12 @@ __all__ = ["HistoryObservation", "MaskedObservation", "FunctionObservation", "No
 
 
 def __getattr__(name):
-    if name in ("MaskedObservation", "FunctionObservation", "NoisyObservation", "PartialObservation"):
+    if name in (
+        "MaskedObservation",
+        "FunctionObservation",
+        "NoisyObservation",
+        "PartialObservation",
+    ):
         from guided_rl.wrappers import partial
 
         return getattr(partial, name)

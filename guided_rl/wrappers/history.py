@@ -139,12 +139,8 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         v_high = np.asarray(view_space.high, np.float32)
         zero = np.zeros(1, np.float32)
         one = np.ones(1, np.float32)
-        frame_low = np.concatenate(
-            [zero[: self._flag_size], v_low[:pos], act_low, v_low[pos:]]
-        )
-        frame_high = np.concatenate(
-            [one[: self._flag_size], v_high[:pos], act_high, v_high[pos:]]
-        )
+        frame_low = np.concatenate([zero[: self._flag_size], v_low[:pos], act_low, v_low[pos:]])
+        frame_high = np.concatenate([one[: self._flag_size], v_high[:pos], act_high, v_high[pos:]])
         # Frames before the episode start are zeros: the bounds must admit them.
         frame_low = np.minimum(frame_low, 0.0)
         frame_high = np.maximum(frame_high, 0.0)
@@ -212,11 +208,22 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """
         frames = np.asarray(obs).reshape(self.length, self.frame_size)
         flags = frames[:, 0] if self._flag_size else np.zeros(self.length, frames.dtype)
-        views = np.concatenate([frames[:, self._view_slices[0]], frames[:, self._view_slices[1]]], 1)
+        views = np.concatenate(
+            [frames[:, self._view_slices[0]], frames[:, self._view_slices[1]]], 1
+        )
         return flags, views, frames[:, self._action_slice]
 
-    _STATE = ("_histories", "_has_full", "_mode", "p_full", "_emitted", "_mode_rng",
-              "_full_samples", "_samples", "record_transitions")
+    _STATE = (
+        "_histories",
+        "_has_full",
+        "_mode",
+        "p_full",
+        "_emitted",
+        "_mode_rng",
+        "_full_samples",
+        "_samples",
+        "record_transitions",
+    )
 
     def get_state(self) -> dict[str, Any]:
         """Everything a checkpoint needs to continue this wrapper exactly (copies)."""
@@ -297,8 +304,9 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
             action_part[int(action)] = 1.0
         else:
             space = self.env.action_space
-            action_part = np.clip(np.asarray(action, np.float32).ravel(), space.low.ravel(),
-                                  space.high.ravel())
+            action_part = np.clip(
+                np.asarray(action, np.float32).ravel(), space.low.ravel(), space.high.ravel()
+            )
         for name, source in (("partial", view), ("full", full_view if self._has_full else None)):
             history = self._histories[name]
             if self.length > 1:
