@@ -192,6 +192,8 @@ def _add_sweep(sub) -> None:
         dest="eval_episodes",
         help="episodes per evaluation and policy (default 5)",
     )
+    p.add_argument("--n-envs", type=int, dest="n_envs",
+                   help="vectorized environments per run (default 1, as in the thesis)")
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -206,7 +208,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     overrides: dict[str, Any] = {}
     if args.algo_kwargs:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
-    for name in ("checkpoint_interval", "eval_interval", "eval_episodes"):
+    for name in ("checkpoint_interval", "eval_interval", "eval_episodes", "n_envs"):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     if args.preset:
