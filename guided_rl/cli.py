@@ -25,6 +25,20 @@ def _parse_assignments(items: list[str] | None, flag: str) -> dict[str, Any]:
     return result
 
 
+# Options of a run that `grl train` and `grl sweep` share; they map 1:1 onto TrainConfig fields.
+RUN_OPTIONS = {
+    "n_envs": "vectorized environments per run (default 1, as in the thesis)",
+    "checkpoint_interval": "steps between checkpoints (default 50000)",
+    "eval_interval": "steps between evaluations on the test view (default 100000)",
+    "eval_episodes": "episodes per evaluation and policy (default 5)",
+}
+
+
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    for name, text in RUN_OPTIONS.items():
+        p.add_argument("--" + name.replace("_", "-"), type=int, dest=name, help=text)
+
+
 def _add_train(sub) -> None:
     p = sub.add_parser(
         "train",
@@ -37,7 +51,6 @@ def _add_train(sub) -> None:
     p.add_argument("--regime", choices=None, help=f"one of {', '.join(REGIMES)} (default guided)")
     p.add_argument("--steps", type=int, help="training budget in environment steps")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
-    p.add_argument("--n-envs", type=int, dest="n_envs", help="vectorized environments (default 1)")
     p.add_argument("--schedule", help="p_full shape: linear (default), exponential, cosine")
     p.add_argument(
         "--schedule-end",
@@ -54,24 +67,7 @@ def _add_train(sub) -> None:
         dest="history_length",
         help="frames per observation (default: the task's, 5 for most)",
     )
-    p.add_argument(
-        "--checkpoint-interval",
-        type=int,
-        dest="checkpoint_interval",
-        help="steps between checkpoints (default 50000)",
-    )
-    p.add_argument(
-        "--eval-interval",
-        type=int,
-        dest="eval_interval",
-        help="steps between evaluations on the test view (default 100000)",
-    )
-    p.add_argument(
-        "--eval-episodes",
-        type=int,
-        dest="eval_episodes",
-        help="episodes per evaluation and policy (default 5)",
-    )
+    _add_run_options(p)
     p.add_argument(
         "--set",
         action="append",
@@ -107,14 +103,11 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "regime",
         "steps",
         "seed",
-        "n_envs",
         "schedule",
         "schedule_end",
         "replay_mixing",
         "history_length",
-        "checkpoint_interval",
-        "eval_interval",
-        "eval_episodes",
+        *RUN_OPTIONS,
     ):
         value = getattr(args, name)
         if value is not None:
@@ -174,26 +167,7 @@ def _add_sweep(sub) -> None:
         dest="algo_kwargs",
         help="override an algorithm hyperparameter in every run",
     )
-    p.add_argument(
-        "--checkpoint-interval",
-        type=int,
-        dest="checkpoint_interval",
-        help="steps between checkpoints of every run (default 50000)",
-    )
-    p.add_argument(
-        "--eval-interval",
-        type=int,
-        dest="eval_interval",
-        help="steps between evaluations (default 100000)",
-    )
-    p.add_argument(
-        "--eval-episodes",
-        type=int,
-        dest="eval_episodes",
-        help="episodes per evaluation and policy (default 5)",
-    )
-    p.add_argument("--n-envs", type=int, dest="n_envs",
-                   help="vectorized environments per run (default 1, as in the thesis)")
+    _add_run_options(p)
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -208,7 +182,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     overrides: dict[str, Any] = {}
     if args.algo_kwargs:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
-    for name in ("checkpoint_interval", "eval_interval", "eval_episodes", "n_envs"):
+    for name in RUN_OPTIONS:
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     if args.preset:
