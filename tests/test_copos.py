@@ -188,7 +188,8 @@ def test_gaussian_bandit_entropy_equality():
     for info in rec.infos:
         assert abs(info["entropy_before"] - info["entropy_after"] - 0.01) < 1e-4
         assert info["search_kl"] <= EPS
-        assert info["kl"] <= 1.5 * EPS
+        # the KL of the applied step (> 0: it once read 0 because π_old's precision aliased ``prec``)
+        assert 0 < info["kl"] <= 1.5 * EPS
     mean = float(m.policy.head.ktprec.detach()[0, 0] / m.policy.head.prec.detach()[0])
     assert abs(mean - 1.0) < abs(mean0 - 1.0) - 0.05
 

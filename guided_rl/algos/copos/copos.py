@@ -429,7 +429,9 @@ class COPOS(TRPO):
         x = policy.preprocess(data.observations)
         flat_old = policy.get_flat_params()
         with th.no_grad():
-            old = tuple(t.detach() for t in policy.dist_params_from(x))
+            # clone: the Gaussian's old precision *is* the ``prec`` parameter, and a detached view
+            # would follow it when the step is applied (the logged KL of the applied step read 0)
+            old = tuple(t.detach().clone() for t in policy.dist_params_from(x))
             logp_old = policy.log_prob_from(old, actions)
             h_old = float(policy.entropy_from(old).mean())
         batch = _Batch(x=x, actions=actions, adv=adv.to(x.dtype), returns=data.returns, old=old, logp_old=logp_old)

@@ -30,6 +30,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from torch import nn
+from torch.distributions import Categorical, Normal
 from torch.func import functional_call, jvp
 
 __all__ = [
@@ -236,16 +237,35 @@ class CompatiblePolicy(BasePolicy):
         )
         return data
 
+    # ------------------------------------------------------------------ caches (rollout fast path)
+    # The parameter lists, the β names and the filter's (mean, std) are cached: iterating
+    # ``named_parameters()`` and recomputing the filter on every rollout step dominated the cost of
+    # ``forward`` (one observation per call). The Parameter objects never change identity
+    # (``set_flat_params``/``load_state_dict`` copy in place); ``_apply`` (``.to()``, ``.double()``)
+    # clears the caches, and the filter cache is keyed on the buffers' in-place version counters.
+    def _apply(self, *args: Any, **kwargs: Any) -> CompatiblePolicy:
+        self.__dict__["_param_cache"] = None
+        self.__dict__["_filter_cache"] = None
+        return super()._apply(*args, **kwargs)
+
+    def _params_cached(self) -> tuple[tuple[nn.Parameter, ...], tuple[nn.Parameter, ...], tuple[str, ...]]:
+        cache = self.__dict__.get("_param_cache")
+        if cache is None:
+            named = list(self.pi_features.named_parameters())
+            beta = tuple(p for _, p in named)
+            theta = (self.head.theta,) if self.discrete else (self.head.prec, self.head.ktprec)
+            cache = (beta, theta, tuple(n for n, _ in named))
+            self.__dict__["_param_cache"] = cache
+        return cache
+
     # ------------------------------------------------------------------ parameters
     def beta_params(self) -> list[nn.Parameter]:
         """Hidden-layer (non-linear) parameters β, in flat order."""
-        return list(self.pi_features.parameters())
+        return list(self._params_cached()[0])
 
     def theta_params(self) -> list[nn.Parameter]:
         """Log-linear parameters θ: ``[theta]`` (discrete) or ``[prec, ktprec]`` (continuous)."""
-        if self.discrete:
-            return [self.head.theta]
-        return [self.head.prec, self.head.ktprec]
+        return list(self._params_cached()[1])
 
     def policy_params(self) -> list[nn.Parameter]:
         """All actor parameters in the flat order ``[β..., θ...]`` (spec §2)."""
@@ -262,7 +282,7 @@ class CompatiblePolicy(BasePolicy):
     @property
     def n_beta_tensors(self) -> int:
         """Number of β tensors (the index of the first θ tensor in ``policy_params()``)."""
-        return len(self.beta_params())
+        return len(self._params_cached()[0])
 
     @property
     def n_theta(self) -> int:
@@ -311,6 +331,18 @@ class CompatiblePolicy(BasePolicy):
         # spec §2: std = sqrt(max(E[x²] − mean², 1e-2)), i.e. a floor of 0.1
         return th.sqrt(th.clamp(self.obs_sumsq / self.obs_count - self.obs_mean**2, min=1e-2))
 
+    def _filter_stats(self) -> tuple[th.Tensor, th.Tensor]:
+        """(obs_mean, obs_std), recomputed only when a filter buffer changed (in-place version
+        counters: ``update_obs_filter`` and ``load_state_dict`` both bump them)."""
+        bufs = (self.obs_sum, self.obs_sumsq, self.obs_count)
+        key = tuple((id(b), b._version) for b in bufs)
+        cache = self.__dict__.get("_filter_cache")
+        if cache is None or cache[0] != key:
+            with th.no_grad():
+                cache = (key, self.obs_mean, self.obs_std)
+            self.__dict__["_filter_cache"] = cache
+        return cache[1], cache[2]
+
     def update_obs_filter(self, raw_obs: th.Tensor) -> None:
         """Add a batch of raw observations to the running filter (once per iteration, spec §2)."""
         if not self.use_filter:
@@ -325,9 +357,10 @@ class CompatiblePolicy(BasePolicy):
         """Raw observations -> network input: one-hot / flatten, then filter and clip (spec §2)."""
         x = preprocess_obs(obs, self.observation_space)  # type: ignore[arg-type]
         x = x.reshape(x.shape[0], -1)
-        dtype = self.head.prec.dtype if not self.discrete else self.head.theta.dtype
+        dtype = self._params_cached()[1][0].dtype
         if self.use_filter:
-            x = (x.double() - self.obs_mean) / self.obs_std
+            mean, std = self._filter_stats()
+            x = (x.double() - mean) / std
             x = th.clamp(x, -self.clip_obs, self.clip_obs)
         return x.to(dtype)
 
@@ -336,7 +369,7 @@ class CompatiblePolicy(BasePolicy):
         """φ_β(x) for preprocessed input ``x``; ``beta`` replaces the β parameters if given."""
         if beta is None:
             return self.pi_features(x)
-        names = [name for name, _ in self.pi_features.named_parameters()]
+        names = self._params_cached()[2]
         return functional_call(self.pi_features, dict(zip(names, beta, strict=True)), (x,))
 
     def dist_params_from(
@@ -345,8 +378,14 @@ class CompatiblePolicy(BasePolicy):
         """Distribution parameters for preprocessed input ``x`` and (optionally) a parameter list
         in ``policy_params()`` order: ``(logits,)`` or ``(mean (N, A), prec (A,))``."""
         if params is None:
-            params = list(self.policy_params())
-        n_beta = len(self.beta_params())
+            # the module's own parameters: a plain forward (no functional_call), same numbers
+            beta_p, theta_p, _ = self._params_cached()
+            phi = self.pi_features(x)
+            if self.discrete:
+                return (phi @ theta_p[0],)
+            prec, ktprec = theta_p
+            return phi @ (ktprec / prec), prec
+        n_beta = len(self._params_cached()[0])
         phi = self.features_from(x, params[:n_beta] if n_beta else None)
         if self.discrete:
             return (phi @ params[n_beta],)  # ψ(s) = φ_β(s) θ, no bias (§2)
@@ -354,11 +393,18 @@ class CompatiblePolicy(BasePolicy):
         return phi @ (ktprec / prec), prec  # μ(s) = φ_β(s) · (ktprec / prec) (§2)
 
     def _distribution_from_params(self, dist_params: tuple[th.Tensor, ...]) -> Distribution:
+        """The SB3 distribution object, built as SB3's ``proba_distribution`` does (same
+        tensors, same sampling) but without torch's argument validation (``validate_args=False``:
+        the checks cost more than the sampling itself on one-observation rollout calls)."""
+        dist = self.action_dist
         if self.discrete:
-            return self.action_dist.proba_distribution(action_logits=dist_params[0])  # type: ignore[call-arg]
+            dist.distribution = Categorical(logits=dist_params[0], validate_args=False)  # type: ignore[attr-defined]
+            return dist
         mean, prec = dist_params
         log_std = -0.5 * th.log(prec)  # log σ = −½ log prec (§2)
-        return self.action_dist.proba_distribution(mean, log_std)  # type: ignore[call-arg]
+        action_std = th.ones_like(mean) * log_std.exp()  # as DiagGaussianDistribution.proba_distribution
+        dist.distribution = Normal(mean, action_std, validate_args=False)  # type: ignore[attr-defined]
+        return dist
 
     def log_prob_from(self, dist_params: tuple[th.Tensor, ...], actions: th.Tensor) -> th.Tensor:
         """log π(a|s) from distribution parameters; ``actions`` long (N,) or float (N, A)."""
