@@ -33,24 +33,29 @@ CHECKPOINT_NAME = "checkpoint.pkl"
 
 
 # ---------------------------------------------------------------------- environment state
-def _generators(env: gym.Env, max_depth: int = 8) -> dict[str, np.random.Generator]:
-    """Every numpy Generator held by ``env``, its inner envs and the envs they own, by path."""
-    found: dict[str, np.random.Generator] = {}
+def _generator_slots(env: gym.Env, max_depth: int = 8) -> dict[str, tuple[Any, str]]:
+    """Where ``env``, its inner envs and the envs they own keep numpy Generators:
+    ``{path: (owner, attribute)}``."""
+    found: dict[str, tuple[Any, str]] = {}
     seen: set[int] = set()
 
     def visit(obj: Any, path: str, depth: int) -> None:
         if id(obj) in seen or depth > max_depth:
             return
         seen.add(id(obj))
-        if isinstance(obj, np.random.Generator):
-            found[path] = obj
-            return
         for name, value in vars(obj).items():
-            if isinstance(value, (np.random.Generator, gym.Env)):
+            if isinstance(value, np.random.Generator):
+                found[f"{path}.{name}"] = (obj, name)
+            elif isinstance(value, gym.Env):
                 visit(value, f"{path}.{name}", depth + 1)
 
     visit(env, "env", 0)
     return found
+
+
+def _generators(env: gym.Env) -> dict[str, np.random.Generator]:
+    """Every numpy Generator of the env stack, by path."""
+    return {path: getattr(owner, name) for path, (owner, name) in _generator_slots(env).items()}
 
 
 class ReplayableEnv(gym.Wrapper):
@@ -66,15 +71,22 @@ class ReplayableEnv(gym.Wrapper):
         self._reset_options: dict | None = None
         self._rng_states: dict[str, Any] = {}
         self._actions: list[Any] = []
+        self._slots: dict[str, tuple[Any, str]] | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         self._reset_seed = seed
-        self._reset_options = copy.deepcopy(options)
-        self._rng_states = (
-            {}
-            if seed is not None
-            else {p: copy.deepcopy(g.bit_generator.state) for p, g in _generators(self.env).items()}
-        )
+        self._reset_options = copy.deepcopy(options) if options else None
+        if seed is not None:
+            self._rng_states = {}
+            self._slots = None  # a seeded reset may replace the generators: look again later
+        else:
+            if self._slots is None:
+                self._slots = _generator_slots(self.env)
+            # ``bit_generator.state`` returns a fresh dict: no copy needed.
+            self._rng_states = {
+                path: getattr(owner, name).bit_generator.state
+                for path, (owner, name) in self._slots.items()
+            }
         self._actions = []
         return self.env.reset(seed=seed, options=options)
 
