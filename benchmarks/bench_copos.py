@@ -6,6 +6,7 @@ directly if that wrapper is missing). Prints steps/s for each and the ratio COPO
 
     python benchmarks/bench_copos.py                 # 3 iterations each, about 1-2 minutes
     python benchmarks/bench_copos.py --iterations 10 --mode safe
+    python benchmarks/bench_copos.py --env guided_rl/RockSample-4-4-v0 --n-steps 5000   # any Gym id
 """
 
 from __future__ import annotations
@@ -26,7 +27,9 @@ from guided_rl import COPOS
 NET = dict(net_arch=dict(pi=[32, 32], vf=[32, 32]), activation_fn=nn.Tanh)
 
 
-def make_env(seed: int):
+def make_env(seed: int, env_id: str | None = None):
+    if env_id is not None:
+        return make_vec_env(lambda: gym.make(env_id), n_envs=1, seed=seed), env_id
     try:
         from guided_rl.wrappers.history import HistoryObservation
     except ImportError:  # pragma: no cover - depends on the rest of the library
@@ -39,8 +42,8 @@ def make_env(seed: int):
     return make_vec_env(factory, n_envs=1, seed=seed), "guided_rl/Hopper-POMDP-v0 + HistoryObservation(5)"
 
 
-def time_algo(algo: str, iterations: int, n_steps: int, seed: int, mode: str) -> float:
-    env, _ = make_env(seed)
+def time_algo(algo: str, iterations: int, n_steps: int, seed: int, mode: str, env_id: str | None = None) -> float:
+    env, _ = make_env(seed, env_id)
     if algo == "COPOS":
         model = COPOS("MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode)  # 2x32 tanh by default
     else:
@@ -62,15 +65,16 @@ def main() -> None:
     parser.add_argument("--n-steps", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mode", default="faithful", choices=["faithful", "safe"])
+    parser.add_argument("--env", default=None, help="Gym id to time instead of Hopper-POMDP + history")
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = fair on a shared machine)")
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     warnings.filterwarnings("ignore", message=".*mini-batch size.*")  # 2000 % 64 != 0 in TRPO
-    _, name = make_env(args.seed)
+    _, name = make_env(args.seed, args.env)
     print(f"env: {name}; n_steps={args.n_steps}; iterations={args.iterations}; torch threads={args.threads}")
     rates = {}
     for algo in ("TRPO", "COPOS"):
-        rates[algo] = time_algo(algo, args.iterations, args.n_steps, args.seed, args.mode)
+        rates[algo] = time_algo(algo, args.iterations, args.n_steps, args.seed, args.mode, args.env)
         label = f"COPOS ({args.mode})" if algo == "COPOS" else "TRPO (sb3-contrib)"
         print(f"{label:>20}: {rates[algo]:8.1f} steps/s")
     print(f"ratio COPOS/TRPO: {rates['COPOS'] / rates['TRPO']:.3f}")
