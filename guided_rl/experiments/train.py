@@ -7,6 +7,7 @@ import io
 import json
 import pickle
 import platform
+import shutil
 import sys
 import time
 import warnings
@@ -18,6 +19,7 @@ import numpy as np
 import pandas as pd
 import torch
 from gymnasium import spaces
+from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import DummyVecEnv
@@ -164,6 +166,7 @@ def system_info() -> dict[str, Any]:
 
 
 RUN_FILES = (
+    "sb3",
     "config.json",
     "episodes.csv",
     "progress.csv",
@@ -224,7 +227,11 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
     venv, model, guidance, p_full, kwargs = build(config)
     if checkpoint is None:
         for name in RUN_FILES:  # a run killed before its first checkpoint starts afresh
-            (out / name).unlink(missing_ok=True)
+            path = out / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            else:
+                path.unlink(missing_ok=True)
         record = config.to_dict()
         record["_meta"] = {
             "algorithm_kwargs": _jsonable(kwargs),
@@ -253,6 +260,9 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
     )
     if checkpoint is not None:
         model = _resume(model, venv, checkpoint, out, logger, evaluation, checkpointer)
+    # The algorithm's own metrics (train/kl, train/eta, ...): one CSV per start of the process,
+    # so a resumed run keeps the log of the part before the kill.
+    model.set_logger(configure_logger(str(out / "sb3" / f"from-{model.num_timesteps}"), ["csv"]))
     callbacks = [evaluation, checkpointer, *([guidance] if guidance else []), logger]
     remaining = config.steps - model.num_timesteps
     start = time.perf_counter()
