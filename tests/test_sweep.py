@@ -174,3 +174,13 @@ def test_ray_backend_matches_local_backend(tmp_path):
             assert a.read_text() == b.read_text(), run
     finally:
         subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=120)
+
+
+def test_preset_copos_runs_in_safe_mode_unless_overridden():
+    runs = get_preset("table4.6").runs(seeds=1, tasks=["RockSample-4-4"])
+    assert {r.algo_kwargs.get("mode") for r in runs if r.algo == "copos"} == {"safe"}
+    assert all("mode" not in r.algo_kwargs for r in runs if r.algo == "trpo")
+    faithful = get_preset("table4.6").runs(
+        seeds=1, algos=["copos"], algo_kwargs={"mode": "faithful", "n_steps": 1000}
+    )
+    assert {(r.algo_kwargs["mode"], r.algo_kwargs["n_steps"]) for r in faithful} == {("faithful", 1000)}

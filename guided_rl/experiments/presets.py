@@ -16,6 +16,13 @@ from guided_rl.experiments.config import TrainConfig
 MUJOCO = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
 
 
+# Reproductions run COPOS in safe mode: faithful mode reproduces the original's irreversible
+# collapse once a discrete policy has converged (eta at its floor, an exploding final step;
+# see docs/copos.md), so a faithful run's final return measures how long it ran after
+# convergence. Pass --set mode=faithful to a sweep for the original behaviour.
+COPOS_REPRODUCTION = {"mode": "safe"}
+
+
 @dataclass(frozen=True)
 class Cell:
     """One column of a thesis table: an algorithm trained in one regime."""
@@ -23,6 +30,8 @@ class Cell:
     algo: str
     regime: str
     seeds: int = 50
+    algo_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Hyperparameters of this cell beyond the defaults (COPOS: ``mode="safe"``)."""
 
 
 @dataclass(frozen=True)
@@ -67,7 +76,14 @@ class Preset:
                             steps=max(1, int(round(budget * steps_scale))),
                             seed=seed,
                             env_kwargs=dict(self.env_kwargs),
-                            **overrides,
+                            **{
+                                **overrides,
+                                # --set values win over the cell's own hyperparameters.
+                                "algo_kwargs": {
+                                    **cell.algo_kwargs,
+                                    **overrides.get("algo_kwargs", {}),
+                                },
+                            },
                         )
                     )
         if not configs:
@@ -88,10 +104,15 @@ def _cells(
     seeds: dict[str, int] | None = None,
 ) -> tuple[Cell, ...]:
     seeds = seeds or {}
+
+    def cell(algo: str, regime: str) -> Cell:
+        kwargs = dict(COPOS_REPRODUCTION) if algo == "copos" else {}
+        return Cell(algo, regime, seeds.get(algo, 50), kwargs)
+
     return tuple(
-        [Cell(a, "full", seeds.get(a, 50)) for a in full]
-        + [Cell(a, "partial", seeds.get(a, 50)) for a in partial]
-        + [Cell(a, "guided", seeds.get(a, 50)) for a in guided]
+        [cell(a, "full") for a in full]
+        + [cell(a, "partial") for a in partial]
+        + [cell(a, "guided") for a in guided]
     )
 
 
