@@ -150,10 +150,15 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
             dtype=np.float32,
         )
 
-        self._histories = {
-            "full": np.zeros((self.length, self.frame_size), np.float32),
-            "partial": np.zeros((self.length, self.frame_size), np.float32),
-        }
+        # One array for both renderings (0: partial, 1: full): a step shifts and writes both at
+        # once. ``_histories`` holds views into it.
+        self._stack = np.zeros((2, self.length, self.frame_size), np.float32)
+        self._histories = {"partial": self._stack[0], "full": self._stack[1]}
+        pos = self.action_position
+        self._view_cols = np.r_[
+            np.arange(self._flag_size, self._flag_size + pos),
+            np.arange(self._flag_size + pos + self._action_size, self.frame_size),
+        ].astype(np.intp)
         self._has_full = False
         self._mode: str = "partial"
         self.set_mode(mode)
@@ -232,7 +237,11 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def set_state(self, state: dict[str, Any]) -> None:
         """Inverse of :meth:`get_state`."""
         for name in self._STATE:
-            setattr(self, name, copy.deepcopy(state[name]))
+            if name == "_histories":  # write into the stack: the views must stay views
+                for mode, history in state[name].items():
+                    self._histories[mode][...] = history
+            else:
+                setattr(self, name, copy.deepcopy(state[name]))
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -240,8 +249,7 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if seed is not None:
             # Own generator for the mode draws: the base env's randomness stays untouched.
             self._mode_rng = np.random.default_rng(seed)
-        for history in self._histories.values():
-            history.fill(0.0)
+        self._stack.fill(0.0)
         full_view = info.get("full_obs")
         self._has_full = full_view is not None
         self._push(view, full_view, None)
@@ -297,32 +305,32 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _push(self, view, full_view, action) -> None:
         """Shift both histories by one frame and write the new frame at the front."""
-        if action is None or not self._action_size:
-            action_part = None
-        elif isinstance(self.env.action_space, spaces.Discrete):
-            action_part = np.zeros(self._action_size, np.float32)
-            action_part[int(action)] = 1.0
+        stack = self._stack
+        if self.length > 1:
+            stack[:, 1:] = stack[:, :-1]  # numpy buffers overlapping copies
+        front = stack[:, 0]  # (2, frame): partial, full
+        front[0, self._view_cols] = np.asarray(view, np.float32).ravel()
+        full_present = self._has_full and full_view is not None
+        if full_present:
+            front[1, self._view_cols] = np.asarray(full_view, np.float32).ravel()
         else:
-            space = self.env.action_space
-            action_part = np.clip(
-                np.asarray(action, np.float32).ravel(), space.low.ravel(), space.high.ravel()
-            )
-        for name, source in (("partial", view), ("full", full_view if self._has_full else None)):
-            history = self._histories[name]
-            if self.length > 1:
-                history[1:] = history[:-1]  # numpy buffers overlapping copies
-            frame = history[0]
-            if source is None:
-                frame.fill(0.0)
-                continue
-            source = np.asarray(source, np.float32).ravel()
-            if self._flag_size:
-                frame[0] = 1.0 if name == "full" else 0.0
-            pos = self.action_position
-            frame[self._view_slices[0]] = source[:pos]
-            frame[self._view_slices[1]] = source[pos:]
-            if self._action_size:
-                frame[self._action_slice] = 0.0 if action_part is None else action_part
+            front[1] = 0.0
+        if self._action_size:
+            if action is None:
+                front[:, self._action_slice] = 0.0
+            elif isinstance(self.env.action_space, spaces.Discrete):
+                front[:, self._action_slice] = 0.0
+                front[:, self._action_slice.start + int(action)] = 1.0
+            else:
+                space = self.env.action_space
+                front[:, self._action_slice] = np.clip(
+                    np.asarray(action, np.float32).ravel(), space.low.ravel(), space.high.ravel()
+                )
+            if not full_present:
+                front[1, self._action_slice] = 0.0
+        if self._flag_size:
+            front[0, 0] = 0.0
+            front[1, 0] = 1.0 if full_present else 0.0
 
     def _emit(self, info: dict[str, Any]):
         info["partial_obs"] = self._histories["partial"].ravel().copy()
