@@ -241,12 +241,24 @@ def _add_report(sub) -> None:
     p.add_argument("--out", required=True, help="folder for the report")
     p.add_argument("--n-boot", type=int, default=2000, dest="n_boot", help="bootstrap samples")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
+    p.add_argument(
+        "--finished-only",
+        action="store_true",
+        help="leave out unfinished runs (by default they are included and flagged)",
+    )
 
 
 def _report(args: argparse.Namespace, argv: list[str]) -> int:
     from guided_rl.analysis.report import build_report
 
-    path = build_report(args.runs, args.out, n_boot=args.n_boot, seed=args.seed)
+    runs = args.runs
+    if args.finished_only:
+        from guided_rl.analysis.runs import find_runs
+
+        runs = [r for r in find_runs(args.runs) if (Path(r) / "summary.json").exists()]
+        if not runs:
+            raise ValueError(f"no finished run under {', '.join(args.runs)}")
+    path = build_report(runs, args.out, n_boot=args.n_boot, seed=args.seed)
     print(f"grl report: wrote {path}")
     return 0
 

@@ -394,3 +394,49 @@ def test_no_runs_found(tmp_path):
         build_report([tmp_path / "empty"], tmp_path / "out")
     with pytest.raises(ValueError, match="does not exist"):
         build_report([tmp_path / "missing"], tmp_path / "out")
+
+
+def test_cli_report_finished_only(tmp_path, capsys):
+    """`grl report --finished-only` leaves unfinished runs out of the tables."""
+    from guided_rl.cli import main
+
+    runs = tmp_path / "runs"
+    for seed, finished in ((0, True), (1, False)):
+        folder = runs / f"seed{seed}"
+        folder.mkdir(parents=True)
+        (folder / "config.json").write_text(
+            json.dumps(
+                {
+                    "task": "guided_rl/RockSample-4-4-v0",
+                    "algo": "trpo",
+                    "regime": "partial",
+                    "seed": seed,
+                    "steps": 100,
+                }
+            )
+        )
+        rows = ["step,return,discounted_return,length,full_share,p_full"]
+        rows += [f"{i},{v},{v},1,0.0,0.0" for i, v in enumerate([float(seed)] * 50, 1)]
+        (folder / "episodes.csv").write_text("\n".join(rows) + "\n")
+        if finished:
+            (folder / "summary.json").write_text(json.dumps({"steps": 100}))
+    assert main(["report", str(runs), "--out", str(tmp_path / "all"), "--n-boot", "50"]) == 0
+    assert (
+        main(
+            [
+                "report",
+                str(runs),
+                "--out",
+                str(tmp_path / "done"),
+                "--n-boot",
+                "50",
+                "--finished-only",
+            ]
+        )
+        == 0
+    )
+    all_runs = pd.read_csv(tmp_path / "all" / "tables.csv")
+    done = pd.read_csv(tmp_path / "done" / "tables.csv")
+    pick = lambda t: t[(t.algorithm == "TRPO") & (t.observability == "partial")].iloc[0]  # noqa: E731
+    assert pick(all_runs)["n_seeds"] == 2 and pick(done)["n_seeds"] == 1
+    assert pick(done)["mean"] == 0.0
