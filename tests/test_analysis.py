@@ -440,3 +440,26 @@ def test_cli_report_finished_only(tmp_path, capsys):
     pick = lambda t: t[(t.algorithm == "TRPO") & (t.observability == "partial")].iloc[0]  # noqa: E731
     assert pick(all_runs)["n_seeds"] == 2 and pick(done)["n_seeds"] == 1
     assert pick(done)["mean"] == 0.0
+
+
+def test_runs_mixing_copos_modes_are_refused(tmp_path):
+    for seed, mode in ((0, "safe"), (1, "faithful")):
+        folder = tmp_path / f"seed{seed}"
+        folder.mkdir()
+        (folder / "config.json").write_text(
+            json.dumps(
+                {
+                    "task": "guided_rl/RockSample-4-4-v0",
+                    "algo": "copos",
+                    "regime": "partial",
+                    "seed": seed,
+                    "steps": 10,
+                    "algo_kwargs": {"mode": mode},
+                }
+            )
+        )
+        (folder / "episodes.csv").write_text(
+            "step,return,discounted_return,length,full_share,p_full\n1,1.0,1.0,1,0.0,0.0\n"
+        )
+    with pytest.raises(ValueError, match="mix mode=faithful, mode=safe"):
+        load_runs([tmp_path])

@@ -319,8 +319,16 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "steps": float(steps) if steps is not None else last_step,
         "episodes": len(episodes),
         "last40": float(np.mean(values[-LAST_N:])) if len(values) else float("nan"),
+        "variant": run_variant(config),
     }
     return row, episodes, progress
+
+
+def run_variant(config: dict) -> str:
+    """What distinguishes runs of one algorithm beyond the thesis's naming (COPOS: its mode)."""
+    if config.get("algo") == "copos":
+        return "mode=" + str((config.get("algo_kwargs") or {}).get("mode", "faithful"))
+    return ""
 
 
 def load_runs(paths: list[str | Path] | str | Path) -> RunSet:
@@ -335,8 +343,16 @@ def load_runs(paths: list[str | Path] | str | Path) -> RunSet:
         rows.append(row)
         episodes.append(ep)
         progress.append(pr)
+    frame = pd.DataFrame(rows)
+    # One table cell must not average different variants (e.g. faithful and safe COPOS).
+    for key, group in frame.groupby(["task", "algorithm", "observability"]):
+        variants = sorted(set(group["variant"]))
+        if len(variants) > 1:
+            raise ValueError(
+                f"the runs of {' / '.join(key)} mix {', '.join(variants)}: report them separately"
+            )
     return RunSet(
-        runs=pd.DataFrame(rows),
+        runs=frame,
         episodes=pd.concat(episodes, ignore_index=True),
         progress=pd.concat(progress, ignore_index=True),
     )
