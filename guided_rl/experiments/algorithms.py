@@ -42,8 +42,8 @@ def _ppo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
     )
 
 
-def _trpo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
-    # Table A.4, mapped onto sb3-contrib as in spec copos.md §8.5; 32x32 tanh.
+def _trust_region(task: TaskDefaults) -> dict[str, Any]:
+    """What COPOS (table A.1) and TRPO (table A.4) share: batch, KL bound, CG, GAE, critic."""
     return dict(
         n_steps=task.on_policy_batch,
         target_kl=0.01,
@@ -54,6 +54,13 @@ def _trpo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
         n_critic_updates=5,
         batch_size=64,
         learning_rate=1e-3,
+    )
+
+
+def _trpo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
+    # Table A.4, mapped onto sb3-contrib as in spec copos.md §8.5; 32x32 tanh.
+    return dict(
+        **_trust_region(task),
         line_search_shrinking_factor=0.5,
         line_search_max_iter=10,
         policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[32, 32]), activation_fn=nn.Tanh),
@@ -76,18 +83,7 @@ def _sac(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
 
 def _copos(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
     # Table A.1; networks 2x32 tanh are COPOS's own defaults.
-    return dict(
-        n_steps=task.on_policy_batch,
-        target_kl=0.01,
-        entropy_bound=0.01 if discrete else "auto",
-        cg_max_steps=10,
-        cg_damping=0.1,
-        gamma=0.99,
-        gae_lambda=0.98,
-        n_critic_updates=5,
-        batch_size=64,
-        learning_rate=1e-3,
-    )
+    return dict(**_trust_region(task), entropy_bound=0.01 if discrete else "auto")
 
 
 ALGORITHMS: dict[str, AlgorithmSpec] = {

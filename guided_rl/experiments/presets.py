@@ -11,10 +11,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from guided_rl.envs.mujoco import MUJOCO_TASKS as MUJOCO
 from guided_rl.experiments.config import TrainConfig
-
-MUJOCO = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
-
 
 # Reproductions run COPOS in safe mode: faithful mode reproduces the original's irreversible
 # collapse once a discrete policy has converged (eta at its floor, an exploding final step;

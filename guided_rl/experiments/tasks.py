@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 
 import guided_rl  # noqa: F401  (registers the tasks)
+from guided_rl.envs.mujoco import MUJOCO_TASKS
 
 
 @dataclass(frozen=True)
@@ -37,17 +38,7 @@ TASK_DEFAULTS: dict[str, TaskDefaults] = {
     "guided_rl/Noisy-LunarLander-v0": TaskDefaults(
         5000, history_length=1, include_flag=False, include_prev_action=False
     ),
-    **{
-        f"guided_rl/{name}-POMDP-v0": _MUJOCO
-        for name in (
-            "HalfCheetah",
-            "Hopper",
-            "InvertedDoublePendulum",
-            "Reacher",
-            "Swimmer",
-            "Walker2d",
-        )
-    },
+    **{f"guided_rl/{name}-POMDP-v0": _MUJOCO for name in MUJOCO_TASKS},
 }
 
 
