@@ -59,6 +59,14 @@ class _LunarLanderTask(gym.Env):
         obs, _ = self.base.reset(seed=seed, options=options)
         return obs
 
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step the base env; reward and termination are the base env's, the views are the
+        task's (``_views``, which draws Noisy-LunarLander's noise for this step)."""
+        obs, reward, terminated, truncated, base_info = self.base.step(action)
+        partial, info = self._views(obs)
+        base_info.update(info)
+        return partial, reward, terminated, truncated, base_info
+
     def render(self) -> np.ndarray | None:
         """Render the base env (``rgb_array``: an (400, 600, 3) uint8 frame)."""
         if self.render_mode is None:
@@ -175,13 +183,6 @@ class LunarLanderPOMDP(_LunarLanderTask):
         self._held = None
         return self._views(obs)
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Step the base env; reward and termination are the base env's."""
-        obs, reward, terminated, truncated, base_info = self.base.step(action)
-        partial, info = self._views(obs)
-        base_info.update(info)
-        return partial, reward, terminated, truncated, base_info
-
     def render(self) -> np.ndarray | None:
         """Base frame with the blind band drawn as a translucent grey row (``rgb_array``)."""
         frame = super().render()
@@ -264,10 +265,3 @@ class NoisyLunarLander(_LunarLanderTask):
         if seed is not None or self._rng is None:
             self._rng = noise_generator(seed)
         return self._views(obs)
-
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Step the base env and draw this step's noise."""
-        obs, reward, terminated, truncated, base_info = self.base.step(action)
-        partial, info = self._views(obs)
-        base_info.update(info)
-        return partial, reward, terminated, truncated, base_info
