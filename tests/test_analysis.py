@@ -358,8 +358,71 @@ def test_unfinished_runs_flagged(report):
     assert (cell["n_seeds"], cell["n_unfinished"]) == (3, 1)
 
 
+def test_every_run_listed_with_its_evaluation(tmp_path):
+    """runs.csv and the report's run table carry each run's score, last evaluation and time."""
+    done = make_run(
+        tmp_path,
+        "done",
+        ROCK,
+        "copos",
+        "guided",
+        1,
+        returns=np.arange(50.0),
+        discounted=np.arange(50.0) / 10,
+    )
+    summary = json.loads((done / "summary.json").read_text())
+    (done / "summary.json").write_text(json.dumps({**summary, "wall_time_s": 90.0}))
+    # Two evaluations; only the last (step 400) counts, in the task's metric (discounted).
+    (done / "eval.csv").write_text(
+        "step,policy,episodes,mean_return,std_return,mean_discounted_return,mean_length\n"
+        "200,deterministic,5,1.0,0.0,0.5,4.0\n200,stochastic,5,2.0,0.0,0.6,4.0\n"
+        "400,deterministic,5,3.0,0.0,7.25,4.0\n400,stochastic,5,4.0,0.0,6.5,4.0\n"
+    )
+    make_run(
+        tmp_path,
+        "running",
+        ROCK,
+        "copos",
+        "partial",
+        0,
+        returns=np.arange(10.0),
+        finished=False,
+        budget=5000,
+    )
+    report = build_report([tmp_path], tmp_path / "out", n_boot=50)
+    runs = pd.read_csv(tmp_path / "out" / "runs.csv").set_index("seed")
+    assert runs.loc[1, "path"] == "../done"
+    assert runs.loc[1, "last40"] == pytest.approx(np.arange(10.0, 50.0).mean() / 10)
+    assert (runs.loc[1, "eval_step"], runs.loc[1, "eval_deterministic"]) == (400, 7.25)
+    assert runs.loc[1, "eval_stochastic"] == 6.5
+    assert runs.loc[1, "wall_minutes"] == 1.5
+    assert np.isnan(runs.loc[0, "eval_step"]) and not runs.loc[0, "finished"]
+    text = report.read_text()
+    assert (
+        "| `../done` | COPOS-guided | partial | 1 | 5000 | 50 | 2.950 | 7.250 / 6.500 (400) | 1.5 |"
+        in text
+    )
+    assert "| `../running` | COPOS | partial | 0 | ⚠ 1000 of 5000 | 10 |" in text
+
+
+def test_corrupt_eval_names_the_file(tmp_path):
+    run = make_run(tmp_path, "bad", HOPPER, "sac", "partial", 0, returns=np.arange(5.0))
+    (run / "eval.csv").write_text(
+        "step,policy,mean_return,mean_discounted_return\nx,deterministic,1,1\n"
+    )
+    with pytest.raises(ValueError, match=r"eval\.csv.*non-numeric 'step'"):
+        load_runs([tmp_path])
+
+
 def test_deterministic(tree, report):
-    names = ("report.md", "tables.csv", "aggregate.csv", "figures/Hopper.png", "figures/Hopper.pdf")
+    names = (
+        "report.md",
+        "tables.csv",
+        "aggregate.csv",
+        "runs.csv",
+        "figures/Hopper.png",
+        "figures/Hopper.pdf",
+    )
     before = {name: (report.parent / name).read_bytes() for name in names}
     again = build_report([tree], report.parent, n_boot=200, seed=3)
     for name in names:

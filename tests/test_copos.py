@@ -205,7 +205,7 @@ def test_one_update_on_cartpole(mode):
     assert info["eta"] > 0
     assert info["search_accepted"] == 1.0 and info["search_kl"] <= EPS
     if info["kl"] > 1.5 * EPS:
-        warnings.warn(f"final COPOS update has KL {info['kl']:.4f} > 1.5 eps")
+        warnings.warn(f"final COPOS update has KL {info['kl']:.4f} > 1.5 eps", stacklevel=2)
     assert info["kl"] <= 3 * EPS
     assert info["entropy_before"] - info["entropy_after"] <= 0.01 + 0.005
     assert info["surrogate_gain"] > 0

@@ -302,29 +302,73 @@ def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
     return lines
 
 
+RUN_COLUMNS = (
+    "task",
+    "algorithm",
+    "observability",
+    "seed",
+    "finished",
+    "steps",
+    "budget",
+    "episodes",
+    "last40",
+    "eval_step",
+    "eval_deterministic",
+    "eval_stochastic",
+    "wall_minutes",
+    "path",
+)
+
+
+def runs_frame(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
+    """One row per run (sorted by task, algorithm, observability, seed), paths relative to ``out``."""
+    frame = runs.sort_values(["task", "algorithm", "observability", "seed"]).loc[
+        :, list(RUN_COLUMNS)
+    ]
+    frame["path"] = [Path(os.path.relpath(p, out)).as_posix() for p in frame["path"]]
+    return frame.reset_index(drop=True)
+
+
 def _runs_section(runs: pd.DataFrame, out: Path) -> list[str]:
     lines = ["## Runs", ""]
-    unfinished = runs[~runs["finished"]]
-    if unfinished.empty:
-        lines += ["Every run finished (has `summary.json`).", ""]
-    else:
+    n_unfinished = int((~runs["finished"]).sum())
+    if n_unfinished:
         lines += [
             (
-                f"⚠ {len(unfinished)} unfinished run(s) (no `summary.json`); they are in the "
-                "tables and curves as far as they got:"
+                f"⚠ {n_unfinished} unfinished run(s) (no `summary.json`, marked ⚠ below); they are "
+                "in the tables and curves as far as they got."
             ),
             "",
-            "| Run | Task | Algorithm | Observability | Seed | Steps | Budget | Episodes |",
-            "|---|---|---|---|---|---|---|---|",
         ]
-        for r in unfinished.itertuples():
+    else:
+        lines += ["Every run finished (has `summary.json`).", ""]
+    lines += [
+        (
+            f"Last-40: the run's mean over its last {LAST_N} training episodes (the table "
+            "metric). Evaluation: the last periodic evaluation on the test view (`eval.csv`), "
+            "deterministic / stochastic policy. Also in [runs.csv](runs.csv)."
+        ),
+        "",
+        "| Run | Algorithm | Observability | Seed | Steps | Episodes | Last-40 | Evaluation "
+        "(step) | Minutes |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in runs_frame(runs, out).itertuples():
+        steps = f"{int(r.steps)}"
+        if not r.finished:
             budget = "?" if r.budget is None or pd.isna(r.budget) else f"{int(r.budget)}"
-            lines.append(
-                f"| `{Path(os.path.relpath(r.path, out)).as_posix()}` | {r.task} | "
-                f"{r.algorithm} | {r.observability} | {r.seed} | {int(r.steps)} | "
-                f"{budget} | {r.episodes} |"
-            )
-        lines.append("")
+            steps = f"⚠ {steps} of {budget}"
+        evaluation = (
+            "—"
+            if pd.isna(r.eval_step)
+            else f"{r.eval_deterministic:.3f} / {r.eval_stochastic:.3f} ({int(r.eval_step)})"
+        )
+        minutes = "—" if pd.isna(r.wall_minutes) else f"{r.wall_minutes:.1f}"
+        lines.append(
+            f"| `{r.path}` | {r.algorithm} | {r.observability} | {r.seed} | {steps} | "
+            f"{r.episodes} | {r.last40:.3f} | {evaluation} | {minutes} |"
+        )
+    lines.append("")
     dup = runs.groupby(["task", "algorithm", "observability", "seed"]).size()
     dup = dup[dup > 1]
     if len(dup):
@@ -342,10 +386,11 @@ def build_report(
     """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
 
     Writes ``report.md`` (per-task tables of ours beside the thesis's numbers, figures,
-    aggregate statistics, unfinished runs), ``tables.csv`` (one row per task x algorithm x
+    aggregate statistics, every run), ``tables.csv`` (one row per task x algorithm x
     observability: ``task, algorithm, observability, metric, mean, se, n_seeds, thesis_mean,
     thesis_se`` then ``thesis_seeds, n_runs, n_unfinished``), ``aggregate.csv`` (IQM and
-    probability of improvement with CIs) and ``figures/<task>.png`` / ``.pdf``.
+    probability of improvement with CIs), ``runs.csv`` (one row per run: the columns
+    of :data:`RUN_COLUMNS`) and ``figures/<task>.png`` / ``.pdf``.
 
     Args:
         paths: run folders or trees of them (searched recursively).
@@ -367,6 +412,7 @@ def build_report(
     aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed)
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
+    runs_frame(runset.runs, out).to_csv(out / "runs.csv", index=False)
     aggregate.to_csv(out / "aggregate.csv", index=False)
 
     runs = runset.runs
@@ -388,7 +434,7 @@ def build_report(
             "95% CI of the mean over seeds."
         ),
         "",
-        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv).",
+        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv).",
         "",
     ]
     for task in sorted(runs["task"].unique()):

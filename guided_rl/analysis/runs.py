@@ -48,6 +48,7 @@ REGIMES = ("full", "partial", "guided")
 _LOG_FILES = ("episodes.csv", "progress.csv", "summary.json")
 _EPISODE_COLUMNS = ("step", "return", "discounted_return")
 _PROGRESS_COLUMNS = ("step", "entropy")
+_EVAL_COLUMNS = ("step", "policy", "mean_return", "mean_discounted_return")
 _CONFIG_KEYS = ("task", "algo", "regime", "seed")
 _ROCKSAMPLE = re.compile(r"^RockSample-(\d+)-(\d+)$")
 
@@ -197,7 +198,8 @@ def _read_json(path: Path) -> dict:
     return data
 
 
-def _read_csv(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
+def _read_csv(path: Path, required: tuple[str, ...], text: tuple[str, ...] = ()) -> pd.DataFrame:
+    """Read a run's CSV; every column except those in ``text`` must be numeric."""
     try:
         frame = pd.read_csv(path)
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
@@ -206,6 +208,8 @@ def _read_csv(path: Path, required: tuple[str, ...]) -> pd.DataFrame:
     if missing:
         raise ValueError(f"cannot read {path}: missing column(s) {', '.join(missing)}")
     for column in frame.columns:
+        if column in text:
+            continue
         converted = pd.to_numeric(frame[column], errors="coerce")
         # A value that is there but is not a number is corruption, not a missing entry.
         bad = converted.isna() & frame[column].notna()
@@ -295,6 +299,8 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         else pd.DataFrame({c: pd.Series(dtype=float) for c in _PROGRESS_COLUMNS})
     )
 
+    final_eval = _final_evaluation(folder / "eval.csv", metric)
+
     values = episodes[metric].to_numpy(dtype=float)
     episodes["curve"] = last_n_series(values)
     episodes.insert(0, "run", index)
@@ -320,8 +326,27 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "episodes": len(episodes),
         "last40": float(np.mean(values[-LAST_N:])) if len(values) else float("nan"),
         "variant": run_variant(config),
+        "wall_minutes": float(summary.get("wall_time_s") or np.nan) / 60.0,
+        **final_eval,
     }
     return row, episodes, progress
+
+
+def _final_evaluation(path: Path, metric: str) -> dict[str, float]:
+    """The last periodic evaluation in ``eval.csv`` (NaN where the run has none yet)."""
+    result = {"eval_step": np.nan, "eval_deterministic": np.nan, "eval_stochastic": np.nan}
+    if not path.is_file():
+        return result
+    frame = _read_csv(path, _EVAL_COLUMNS, text=("policy",))
+    if frame.empty:
+        return result
+    last = frame[frame["step"] == frame["step"].max()]
+    result["eval_step"] = float(last["step"].iloc[0])
+    for policy in ("deterministic", "stochastic"):
+        rows = last[last["policy"] == policy]
+        if len(rows):
+            result[f"eval_{policy}"] = float(rows[f"mean_{metric}"].iloc[-1])
+    return result
 
 
 def run_variant(config: dict) -> str:

@@ -519,7 +519,10 @@ class COPOS(TRPO):
                 # define no distribution (e.g. prec ≤ 0, pitfall 7) are never applied.
                 reverted = 1.0
                 applied = flat_old
-                warnings.warn("COPOS: the final update gives an invalid policy; keeping the old parameters")
+                warnings.warn(
+                    "COPOS: the final update gives an invalid policy; keeping the old parameters",
+                    stacklevel=2,
+                )
             policy.set_flat_params(applied)
         surr_applied, kl_applied, h_new = self._evaluate(batch, policy.get_flat_params())
 

@@ -323,12 +323,19 @@ def solve_dual(
                 om = 0.0 if fix_omega else x[1]
                 return 1e11 * (x[0] + om) - (x[0] * p + wp)
 
+            # Both constraints are linear in (eta, omega): constant Jacobians.
             if fix_omega:
-                jac_lo = lambda x: (p - 1e-9).reshape(n, 1)
-                jac_hi = lambda x: (1e11 - p).reshape(n, 1)
+                jac_lo_value = (p - 1e-9).reshape(n, 1)
+                jac_hi_value = (1e11 - p).reshape(n, 1)
             else:
-                jac_lo = lambda x: np.stack([p - 1e-9, np.full(n, -1e-9)], axis=1)
-                jac_hi = lambda x: np.stack([1e11 - p, np.full(n, 1e11)], axis=1)
+                jac_lo_value = np.stack([p - 1e-9, np.full(n, -1e-9)], axis=1)
+                jac_hi_value = np.stack([1e11 - p, np.full(n, 1e11)], axis=1)
+
+            def jac_lo(x: np.ndarray, value: np.ndarray = jac_lo_value) -> np.ndarray:
+                return value
+
+            def jac_hi(x: np.ndarray, value: np.ndarray = jac_hi_value) -> np.ndarray:
+                return value
             constraints += [{"type": "ineq", "fun": lam_lo, "jac": jac_lo},
                             {"type": "ineq", "fun": lam_hi, "jac": jac_hi}]
 
