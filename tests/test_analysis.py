@@ -371,7 +371,9 @@ def test_every_run_listed_with_its_evaluation(tmp_path):
         discounted=np.arange(50.0) / 10,
     )
     summary = json.loads((done / "summary.json").read_text())
-    (done / "summary.json").write_text(json.dumps({**summary, "wall_time_s": 90.0}))
+    (done / "summary.json").write_text(
+        json.dumps({**summary, "wall_time_s": 90.0, "resumed_from_step": 3000})
+    )
     # Two evaluations; only the last (step 400) counts, in the task's metric (discounted).
     (done / "eval.csv").write_text(
         "step,policy,episodes,mean_return,std_return,mean_discounted_return,mean_length\n"
@@ -391,7 +393,7 @@ def test_every_run_listed_with_its_evaluation(tmp_path):
     )
     report = build_report([tmp_path], tmp_path / "out", n_boot=50)
     runs = pd.read_csv(tmp_path / "out" / "runs.csv").set_index("seed")
-    assert runs.loc[1, "path"] == "../done"
+    assert runs.loc[1, "path"] == "done"
     assert runs.loc[1, "last40"] == pytest.approx(np.arange(10.0, 50.0).mean() / 10)
     assert (runs.loc[1, "eval_step"], runs.loc[1, "eval_deterministic"]) == (400, 7.25)
     assert runs.loc[1, "eval_stochastic"] == 6.5
@@ -399,10 +401,10 @@ def test_every_run_listed_with_its_evaluation(tmp_path):
     assert np.isnan(runs.loc[0, "eval_step"]) and not runs.loc[0, "finished"]
     text = report.read_text()
     assert (
-        "| `../done` | COPOS-guided | partial | 1 | 5000 | 50 | 2.950 | 7.250 / 6.500 (400) | 1.5 |"
-        in text
+        "| `done` | COPOS-guided | partial | 1 | 5000 | 50 | 2.950 | 7.250 / 6.500 (400) | "
+        "1.5 (from step 3000) |" in text
     )
-    assert "| `../running` | COPOS | partial | 0 | ⚠ 1000 of 5000 | 10 |" in text
+    assert "| `running` | COPOS | partial | 0 | ⚠ 1000 of 5000 | 10 |" in text
 
 
 def test_corrupt_eval_names_the_file(tmp_path):

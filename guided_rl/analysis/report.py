@@ -316,20 +316,30 @@ RUN_COLUMNS = (
     "eval_deterministic",
     "eval_stochastic",
     "wall_minutes",
+    "resumed_from_step",
     "path",
 )
 
 
-def runs_frame(runs: pd.DataFrame, out: Path) -> pd.DataFrame:
-    """One row per run (sorted by task, algorithm, observability, seed), paths relative to ``out``."""
+def runs_root(runs: pd.DataFrame) -> Path:
+    """The deepest folder that holds every run (the run table's paths are relative to it)."""
+    paths = [os.path.abspath(p) for p in runs["path"]]
+    root = os.path.commonpath(paths)
+    return Path(os.path.dirname(root) if len(paths) == 1 else root)
+
+
+def runs_frame(runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per run (sorted by task, algorithm, observability, seed), paths relative to
+    :func:`runs_root`."""
+    root = runs_root(runs)
     frame = runs.sort_values(["task", "algorithm", "observability", "seed"]).loc[
         :, list(RUN_COLUMNS)
     ]
-    frame["path"] = [Path(os.path.relpath(p, out)).as_posix() for p in frame["path"]]
+    frame["path"] = [Path(os.path.relpath(p, root)).as_posix() for p in frame["path"]]
     return frame.reset_index(drop=True)
 
 
-def _runs_section(runs: pd.DataFrame, out: Path) -> list[str]:
+def _runs_section(runs: pd.DataFrame) -> list[str]:
     lines = ["## Runs", ""]
     n_unfinished = int((~runs["finished"]).sum())
     if n_unfinished:
@@ -346,14 +356,16 @@ def _runs_section(runs: pd.DataFrame, out: Path) -> list[str]:
         (
             f"Last-40: the run's mean over its last {LAST_N} training episodes (the table "
             "metric). Evaluation: the last periodic evaluation on the test view (`eval.csv`), "
-            "deterministic / stochastic policy. Also in [runs.csv](runs.csv)."
+            "deterministic / stochastic policy. Minutes: wall time, of the last session when the "
+            f"run was resumed. Run folders under `{runs_root(runs).as_posix()}`; also in "
+            "[runs.csv](runs.csv)."
         ),
         "",
         "| Run | Algorithm | Observability | Seed | Steps | Episodes | Last-40 | Evaluation "
         "(step) | Minutes |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in runs_frame(runs, out).itertuples():
+    for r in runs_frame(runs).itertuples():
         steps = f"{int(r.steps)}"
         if not r.finished:
             budget = "?" if r.budget is None or pd.isna(r.budget) else f"{int(r.budget)}"
@@ -364,6 +376,8 @@ def _runs_section(runs: pd.DataFrame, out: Path) -> list[str]:
             else f"{r.eval_deterministic:.3f} / {r.eval_stochastic:.3f} ({int(r.eval_step)})"
         )
         minutes = "—" if pd.isna(r.wall_minutes) else f"{r.wall_minutes:.1f}"
+        if not pd.isna(r.resumed_from_step):
+            minutes += f" (from step {int(r.resumed_from_step)})"
         lines.append(
             f"| `{r.path}` | {r.algorithm} | {r.observability} | {r.seed} | {steps} | "
             f"{r.episodes} | {r.last40:.3f} | {evaluation} | {minutes} |"
@@ -412,7 +426,7 @@ def build_report(
     aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed)
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
-    runs_frame(runset.runs, out).to_csv(out / "runs.csv", index=False)
+    runs_frame(runset.runs).to_csv(out / "runs.csv", index=False)
     aggregate.to_csv(out / "aggregate.csv", index=False)
 
     runs = runset.runs
@@ -440,7 +454,7 @@ def build_report(
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out)
     lines += _aggregate_section(aggregate)
-    lines += _runs_section(runs, out)
+    lines += _runs_section(runs)
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     return report
