@@ -1,4 +1,6 @@
 import json
+import subprocess
+import sys
 
 import pandas as pd
 import pytest
@@ -152,3 +154,15 @@ def test_config_typo_is_named(tmp_path, capsys):
     cfg.write_text(json.dumps({"task": "guided_rl/RockSample-4-4-v0", "algo": "trpo", "sede": 1}))
     assert main(["train", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
     assert "unknown config key 'sede' (did you mean 'seed'?)" in capsys.readouterr().err
+
+
+def test_closed_pipe_is_not_a_traceback(tmp_path):
+    """`grl sweep --dry-run | head -1`: the reader leaves early; grl stops without a traceback."""
+    argv = [sys.executable, "-m", "guided_rl.cli", "sweep", "--preset", "table4.5"]
+    argv += ["--seeds", "50", "--dry-run", "--out", str(tmp_path)]  # ~300 kB, over a pipe buffer
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout.readline().startswith(b"HalfCheetah-POMDP/")
+    proc.stdout.close()
+    stderr = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 141
+    assert "Traceback" not in stderr, stderr
