@@ -168,6 +168,13 @@ def _add_sweep(sub) -> None:
         dest="algo_kwargs",
         help="override an algorithm hyperparameter in every run",
     )
+    p.add_argument(
+        "--env-set",
+        action="append",
+        metavar="KEY=VALUE",
+        dest="env_kwargs",
+        help="pass an option to every run's task, e.g. --env-set blind_fill=hold",
+    )
     _add_run_options(p)
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
@@ -183,6 +190,8 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     overrides: dict[str, Any] = {}
     if args.algo_kwargs:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
+    if args.env_kwargs:
+        overrides["env_kwargs"] = _parse_assignments(args.env_kwargs, "--env-set")
     for name in RUN_OPTIONS:
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)

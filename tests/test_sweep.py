@@ -184,3 +184,21 @@ def test_preset_copos_runs_in_safe_mode_unless_overridden():
         seeds=1, algos=["copos"], algo_kwargs={"mode": "faithful", "n_steps": 1000}
     )
     assert {(r.algo_kwargs["mode"], r.algo_kwargs["n_steps"]) for r in faithful} == {("faithful", 1000)}
+
+
+def test_sweep_env_set_merges_over_the_preset_task_options(tmp_path, capsys):
+    runs = get_preset("table4.5").runs(
+        seeds=1, tasks=["Hopper-POMDP"], env_kwargs={"terminate_when_unhealthy": False}
+    )
+    assert {tuple(sorted(r.env_kwargs.items())) for r in runs} == {
+        (("terminate_when_unhealthy", False), ("version", "v4"))
+    }
+    argv = ["sweep", "--preset", "table4.4", "--algo", "copos", "--seeds", "1", "--dry-run"]
+    assert main([*argv, "--env-set", "blind_fill=hold", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    # A typo in a task option or a hyperparameter is named before any run starts.
+    assert main([*argv, "--env-set", "blind_fil=hold", "--out", str(tmp_path / "typo")]) == 2
+    assert "no option 'blind_fil' (did you mean 'blind_fill'?)" in capsys.readouterr().err
+    assert main([*argv, "--set", "n_stepz=10", "--out", str(tmp_path / "typo")]) == 2
+    assert "copos has no parameter 'n_stepz' (did you mean 'n_steps'?)" in capsys.readouterr().err
+    assert not (tmp_path / "typo").exists()

@@ -140,6 +140,11 @@ def test_guided_p_full_reaches_zero_at_mid_training(tmp_path):
             "schedule_end",
         ),
         (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "sac"], "Box"),
+        (
+            ["--task", "guided_rl/Hopper-POMDP-v0", "--algo", "trpo", "--env-set", "verison=v4"],
+            "no option 'verison' (did you mean 'version'?)",
+        ),
+        (["--task", "LunarLander-POMDP", "--algo", "trpo"], "'guided_rl/LunarLander-POMDP-v0'"),
         (["--task", "CartPole-v1", "--algo", "trpo", "--regime", "guided"], 'info["full_obs"]'),
     ],
 )

@@ -73,9 +73,13 @@ class Preset:
                             regime=cell.regime,
                             steps=max(1, int(round(budget * steps_scale))),
                             seed=seed,
-                            env_kwargs=dict(self.env_kwargs),
                             **{
                                 **overrides,
+                                # --env-set values win over the preset's task options.
+                                "env_kwargs": {
+                                    **self.env_kwargs,
+                                    **overrides.get("env_kwargs", {}),
+                                },
                                 # --set values win over the cell's own hyperparameters.
                                 "algo_kwargs": {
                                     **cell.algo_kwargs,

@@ -45,7 +45,25 @@ def plan(configs: list[TrainConfig], out: Path) -> list[SweepRun]:
     names = [r.name for r in runs]
     if len(set(names)) != len(names):
         raise ValueError("the sweep lists the same task/algo/regime/seed twice")
+    _check_runnable(configs)
     return runs
+
+
+def _check_runnable(configs: list[TrainConfig]) -> None:
+    """Fail before anything starts on an option that would stop runs at their start (a typo
+    in ``--set`` or ``--env-set``); seeds do not matter, so each setting is checked once."""
+    from guided_rl.experiments.train import check_runnable
+
+    seen = set()
+    for config in configs:
+        key = json.dumps(
+            [config.task, config.algo, config.env_kwargs, config.algo_kwargs],
+            sort_keys=True,
+            default=repr,
+        )
+        if key not in seen:
+            seen.add(key)
+            check_runnable(config)
 
 
 def _print(msg: str) -> None:

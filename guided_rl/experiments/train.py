@@ -37,7 +37,7 @@ from guided_rl.experiments.checkpoint import (
 from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.evaluation import PeriodicEvaluation
 from guided_rl.experiments.logging import RunLogger, last40
-from guided_rl.experiments.tasks import task_defaults
+from guided_rl.experiments.tasks import make_task, task_defaults
 from guided_rl.guidance.buffer import GuidedReplayBuffer
 from guided_rl.guidance.callback import GuidanceCallback
 from guided_rl.guidance.schedules import make_schedule
@@ -57,7 +57,7 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
 
 def make_env(config: TrainConfig, mode: str, record_transitions: bool = False) -> gym.Env:
     """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time)."""
-    env = ReplayableEnv(gym.make(config.task, **config.env_kwargs))
+    env = ReplayableEnv(make_task(config.task, config.env_kwargs))
     env = HistoryObservation(
         env, mode=mode, record_transitions=record_transitions, **history_options(config)
     )
@@ -81,6 +81,30 @@ def _jsonable(value: Any) -> Any:
     return repr(value)
 
 
+def _algorithm(config: TrainConfig, action_space: spaces.Space) -> tuple[type, dict[str, Any]]:
+    """The algorithm class and its keywords for ``config`` on a task with ``action_space``."""
+    if config.algo == "sac" and not isinstance(action_space, spaces.Box):
+        raise ValueError(
+            f"sac needs a continuous (Box) action space; {config.task} has {action_space}"
+        )
+    return algorithm_kwargs(
+        config.algo,
+        task_defaults(config.task),
+        isinstance(action_space, spaces.Discrete),
+        copy.deepcopy(config.algo_kwargs),  # SB3 adds keys to nested policy_kwargs in place
+    )
+
+
+def check_runnable(config: TrainConfig) -> None:
+    """Raise ``ValueError`` for what would stop ``config`` as soon as it starts: a task option
+    or hyperparameter that does not exist, SAC on discrete actions. Builds the task once."""
+    env = make_task(config.task, config.env_kwargs)
+    try:
+        _algorithm(config, env.action_space)
+    finally:
+        env.close()
+
+
 def build(config: TrainConfig):
     """Build the vectorized env, the model and the callbacks of a run (no training)."""
     spec = ALGORITHMS[config.algo]
@@ -93,17 +117,7 @@ def build(config: TrainConfig):
 
     venv = DummyVecEnv([factory] * config.n_envs)
     venv.seed(config.seed)
-    action_space = venv.action_space
-    if config.algo == "sac" and not isinstance(action_space, spaces.Box):
-        raise ValueError(
-            f"sac needs a continuous (Box) action space; {config.task} has {action_space}"
-        )
-    cls, kwargs = algorithm_kwargs(
-        config.algo,
-        task_defaults(config.task),
-        isinstance(action_space, spaces.Discrete),
-        copy.deepcopy(config.algo_kwargs),  # SB3 adds keys to nested policy_kwargs in place
-    )
+    cls, kwargs = _algorithm(config, venv.action_space)
     if record:
         kwargs["replay_buffer_class"] = GuidedReplayBuffer
         kwargs["replay_buffer_kwargs"] = {
