@@ -339,7 +339,8 @@ def runs_frame(runs: pd.DataFrame) -> pd.DataFrame:
     return frame.reset_index(drop=True)
 
 
-def _runs_section(runs: pd.DataFrame) -> list[str]:
+def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
+    """The run table; ``listed`` is :func:`runs_frame` of ``runs`` (also written as runs.csv)."""
     lines = ["## Runs", ""]
     n_unfinished = int((~runs["finished"]).sum())
     if n_unfinished:
@@ -365,7 +366,7 @@ def _runs_section(runs: pd.DataFrame) -> list[str]:
         "(step) | Minutes |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in runs_frame(runs).itertuples():
+    for r in listed.itertuples():
         steps = f"{int(r.steps)}"
         if not r.finished:
             budget = "?" if r.budget is None or pd.isna(r.budget) else f"{int(r.budget)}"
@@ -426,7 +427,8 @@ def build_report(
     aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed)
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
-    runs_frame(runset.runs).to_csv(out / "runs.csv", index=False)
+    listed = runs_frame(runset.runs)
+    listed.to_csv(out / "runs.csv", index=False)
     aggregate.to_csv(out / "aggregate.csv", index=False)
 
     runs = runset.runs
@@ -454,7 +456,7 @@ def build_report(
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out)
     lines += _aggregate_section(aggregate)
-    lines += _runs_section(runs)
+    lines += _runs_section(runs, listed)
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     return report
