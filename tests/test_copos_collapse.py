@@ -9,7 +9,8 @@ H_old < β). Every η-search candidate, η' ≤ 10·η, then has a huge KL(π_ol
 the discrete re-solve with η ∈ [η̂ − 1e-3, η̂ + 1e-3] (no floor) returns η = −1e-3; and the final
 update ``θ ← (ηθ_old + w_θ)/(η+ω)``, ``β ← β_old + w_β/η`` is applied unconditionally:
 a KL of O(1) with an entropy spike (H_old > β), or exploded parameters with entropy exactly 0
-(H_old < β), after which g = 0 and COPOS never updates again. Safe mode reverts the step.
+(H_old < β), after which g = 0 and COPOS never updates again. Safe mode takes a backtracking
+natural-gradient step instead.
 """
 
 from __future__ import annotations
@@ -78,12 +79,16 @@ def test_faithful_applies_the_exploding_step(p_best):
 
 
 @pytest.mark.parametrize("p_best", [0.99, 0.999])
-def test_safe_reverts_the_exploding_step(p_best):
+def test_safe_takes_a_bounded_natural_step_instead(p_best):
+    """Safe mode neither applies the exploding step nor reverts (a revert hands the next
+    iteration the same policy, hence the same dual corner: the freeze, tests/test_copos_freeze.py);
+    it backtracks along the natural gradient, inside the trust region and the entropy bound."""
     info, before, after = _one_update("safe", p_best)
     assert info["solutions"][0].eta <= 1e-9  # the same dual corner
-    assert info["eta"] > 0  # the re-solve is floored
     assert info["search_accepted"] == 0.0
-    assert info["reverted"] == 1.0
-    assert th.equal(after, before)
-    assert info["kl"] <= 1.5 * EPS
-    assert info["entropy_after"] == pytest.approx(info["entropy_before"])
+    assert info["step_path"] == "natural"
+    assert info["reverted"] == 0.0
+    assert not th.equal(after, before)
+    assert 0.0 < info["kl"] <= 1.5 * EPS
+    assert info["entropy_before"] - info["entropy_after"] <= 0.01 + 1e-12
+    assert info["surrogate_gain"] >= 0.0

@@ -44,6 +44,14 @@ SelfCOPOS = TypeVar("SelfCOPOS", bound="COPOS")
 #: the two modes of the algorithm (spec §11)
 MODES = ("faithful", "safe")
 
+#: lower bound of η in the first dual solve; a solution this close to it means the KL bound is
+#: slack and w/η is no trust-region step at all (the freeze of docs/copos.md, "Safe mode")
+ETA_FLOOR = 1e-12
+_ETA_DEGENERATE = 1e3 * ETA_FLOOR
+
+#: what an iteration applied, logged as ``train/step_path`` (docs/copos.md, "Safe mode")
+STEP_PATHS = ("copos", "search_best", "natural", "reverted", "skipped")
+
 
 @dataclass
 class _Batch:
@@ -349,7 +357,7 @@ class COPOS(TRPO):
         omega0 = 0.5 if self.discrete else 2.0
         if eta_hat is None:
             x0 = (1.0, 0.5) if self.discrete else (0.5, 2.0)
-            return solve_dual(kind, inp, self.target_kl, beta, x0=x0, eta_bounds=(1e-12, None), ftol=1e-12, safe=safe)
+            return solve_dual(kind, inp, self.target_kl, beta, x0=x0, eta_bounds=(ETA_FLOOR, None), ftol=1e-12, safe=safe)
         lo = eta_hat - 1e-3
         if not self.discrete:
             lo = max(lo, 1e-12)  # the Gaussian re-solve floors η; the discrete one does not (pitfall 5)
@@ -388,6 +396,28 @@ class COPOS(TRPO):
             kl = float(policy.kl_from(batch.old, dist_params).mean())
             ent = float(policy.entropy_from(dist_params).mean())
         return surr, kl, ent
+
+    def _natural_step(
+        self, batch: _Batch, flat_old: th.Tensor, w: th.Tensor, fvp: Any, beta: float | None, h_old: float
+    ) -> tuple[th.Tensor | None, int]:
+        """Safe mode's fallback instead of a revert: the COPOS step with ω = 0 along w, i.e.
+        ``θ_old + 2⁻ᵏ·w/η_nat`` with ``η_nat = sqrt(wᵀ(F+λI)w / 2ε)``, for k = 0..9. The first
+        candidate with a finite KL ≤ ``safe_kl_factor``·ε, a surrogate ≥ the old one and
+        (Discrete, β set) an entropy loss ≤ β is returned with its k; ``(None, -1)`` if none."""
+        eps = self.target_kl
+        eta_nat = math.sqrt(max(float(w.dot(fvp(w))), 1e-20) / (2.0 * eps))
+        surr_old, _, _ = self._evaluate(batch, flat_old)
+        old64, w64 = flat_old.double(), w.double()
+        for k in range(10):
+            cand = (old64 + (0.5**k / eta_nat) * w64).to(flat_old.dtype)
+            surr, kl, ent = self._evaluate(batch, cand)
+            ok = math.isfinite(kl) and math.isfinite(surr) and kl <= self.safe_kl_factor * eps
+            ok = ok and surr >= surr_old
+            if self.discrete and beta is not None:
+                ok = ok and h_old - ent <= beta
+            if ok:
+                return cand, k
+        return None, -1
 
     def _update_critic(self, batch: _Batch) -> list[float]:
         """§3 step 11: epochs of shuffled minibatches, the partial one dropped; Adam on (V − R)²."""
@@ -454,6 +484,7 @@ class COPOS(TRPO):
         eta_beta_floor = 0.0
         search_kl = float("nan")
         applied = flat_old
+        step_path, backtracks = "skipped", -1
         if np.allclose(g.cpu().numpy(), 0.0):
             info["skipped"] = True  # §3 step 5: skip to the critic
         else:
@@ -507,18 +538,26 @@ class COPOS(TRPO):
             dual_success = float(all(s.success for s in solutions))
             info.update(solutions=solutions, search=search)
             # Final update, applied unconditionally in faithful mode (§5)
+            step_path = "copos"
             applied = self._candidate(flat_old, w, eta, omega, eta_beta_floor)
             surr_new, kl_new, _ = self._evaluate(batch, applied)
             if safe:
-                bad = not (math.isfinite(kl_new) and math.isfinite(surr_new)) or kl_new > self.safe_kl_factor * eps
-                if bad:
-                    reverted = 1.0
-                    applied = search.best if search.accepted else flat_old
+                final_ok = math.isfinite(kl_new) and math.isfinite(surr_new) and kl_new <= self.safe_kl_factor * eps
+                degenerate = solutions[0].eta <= _ETA_DEGENERATE or not search.accepted
+                if not degenerate and not final_ok:
+                    applied, step_path = search.best, "search_best"  # a COPOS step with KL < ε
+                elif degenerate:
+                    # The dual gave no trust-region step: reverting here would hand the next
+                    # iteration the same policy, hence nearly the same batch (the freeze).
+                    applied, backtracks = self._natural_step(batch, flat_old, w, fvp, beta, h_old)
+                    step_path = "reverted" if applied is None else "natural"
+                    applied = flat_old if applied is None else applied
+                reverted = float(step_path == "reverted")
             elif not math.isfinite(kl_new):
                 # Not in the original (whose run would then sample NaN actions): parameters that
                 # define no distribution (e.g. prec ≤ 0, pitfall 7) are never applied.
                 reverted = 1.0
-                applied = flat_old
+                applied, step_path = flat_old, "reverted"
                 warnings.warn(
                     "COPOS: the final update gives an invalid policy; keeping the old parameters",
                     stacklevel=2,
@@ -536,7 +575,8 @@ class COPOS(TRPO):
             eta=eta, omega=omega, kl=kl_applied, search_kl=search_kl, entropy_before=h_old,
             entropy_after=h_new, surrogate_gain=surr_applied - float(batch.adv.mean()),
             dual_success=dual_success, search_accepted=search_accepted, reverted=reverted,
-            eta_beta_floor=eta_beta_floor, entropy_bound=beta,
+            eta_beta_floor=eta_beta_floor, entropy_bound=beta, step_path=step_path,
+            backtracks=backtracks,
         )
         self.last_train_info = info
 
@@ -555,6 +595,8 @@ class COPOS(TRPO):
         rec("train/search_accepted", search_accepted)
         rec("train/surrogate_gain", info["surrogate_gain"])
         rec("train/reverted", reverted)
+        rec("train/step_path", step_path, exclude=("tensorboard",))
+        rec("train/backtracks", backtracks)
         if safe:
             rec("train/eta_beta_floor", eta_beta_floor)
         rec("train/value_loss", float(np.mean(value_losses)) if value_losses else float("nan"))
