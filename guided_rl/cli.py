@@ -28,7 +28,7 @@ def _parse_assignments(items: list[str] | None, flag: str) -> dict[str, Any]:
 
 # Options of a run that `grl train` and `grl sweep` share; they map 1:1 onto TrainConfig fields.
 RUN_OPTIONS = {
-    "n_envs": "vectorized environments per run (default 1, as in the thesis)",
+    "n_envs": "vectorized environments per run (default 1; presets: 5 for COPOS and TRPO, each collecting batch/5 steps)",
     "checkpoint_interval": "steps between checkpoints (default 50000)",
     "eval_interval": "steps between evaluations on the test view (default 100000)",
     "eval_episodes": "episodes per evaluation and policy (default 5)",
@@ -61,6 +61,10 @@ def _add_train(sub) -> None:
     )
     p.add_argument(
         "--replay-mixing", dest="replay_mixing", help="guided SAC: step (thesis, default) or sample"
+    )
+    p.add_argument(
+        "--truncation",
+        help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
     )
     p.add_argument(
         "--history-length",
@@ -107,6 +111,7 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "schedule",
         "schedule_end",
         "replay_mixing",
+        "truncation",
         "history_length",
         *RUN_OPTIONS,
     ):
@@ -176,6 +181,10 @@ def _add_sweep(sub) -> None:
         help="pass an option to every run's task, e.g. --env-set blind_fill=hold",
     )
     _add_run_options(p)
+    p.add_argument(
+        "--truncation",
+        help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
+    )
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -192,7 +201,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
     if args.env_kwargs:
         overrides["env_kwargs"] = _parse_assignments(args.env_kwargs, "--env-set")
-    for name in RUN_OPTIONS:
+    for name in (*RUN_OPTIONS, "truncation"):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     if args.preset:

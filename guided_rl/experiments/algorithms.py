@@ -5,7 +5,7 @@ from __future__ import annotations
 import difflib
 import inspect
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import torch.nn as nn
@@ -22,9 +22,26 @@ class AlgorithmSpec:
     on_policy: bool
     defaults: Callable[[TaskDefaults, bool], dict[str, Any]]
     """``(task defaults, discrete actions) -> constructor keywords``."""
+    styles: dict[str, str] = field(default_factory=dict)
+    """``baseline_style`` -> ``module:Class``; the first is the default, ``import_path`` is used
+    when empty (docs/baselines.md)."""
 
-    def load_class(self):
-        module, name = self.import_path.split(":")
+    def class_path(self, style: str | None = None) -> str:
+        """The ``module:Class`` of ``style`` (``None``: the default style)."""
+        if not self.styles:
+            if style is not None:
+                raise ValueError(f"baseline_style applies only to {', '.join(styled_algorithms())}")
+            return self.import_path
+        if style is None:
+            return next(iter(self.styles.values()))
+        if style not in self.styles:
+            raise ValueError(
+                f"unknown baseline_style {style!r}; choose one of {', '.join(self.styles)}"
+            )
+        return self.styles[style]
+
+    def load_class(self, style: str | None = None):
+        module, name = self.class_path(style).split(":")
         return getattr(__import__(module, fromlist=[name]), name)
 
 
@@ -87,11 +104,40 @@ def _copos(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
 
 
 ALGORITHMS: dict[str, AlgorithmSpec] = {
-    "ppo": AlgorithmSpec("stable_baselines3:PPO", True, _ppo),
-    "trpo": AlgorithmSpec("sb3_contrib:TRPO", True, _trpo),
+    # baseline_style "baselines" (default): as the thesis ran them (OpenAI baselines' ppo2 behind
+    # VecNormalize, trpo_mpi); "sb3": the plain libraries.
+    "ppo": AlgorithmSpec(
+        "stable_baselines3:PPO",
+        True,
+        _ppo,
+        {"baselines": "guided_rl.algos.baselines:BaselinesPPO", "sb3": "stable_baselines3:PPO"},
+    ),
+    "trpo": AlgorithmSpec(
+        "sb3_contrib:TRPO",
+        True,
+        _trpo,
+        {"baselines": "guided_rl.algos.baselines:BaselinesTRPO", "sb3": "sb3_contrib:TRPO"},
+    ),
     "sac": AlgorithmSpec("stable_baselines3:SAC", False, _sac),
     "copos": AlgorithmSpec("guided_rl.algos.copos:COPOS", True, _copos),
 }
+
+
+#: the pseudo-hyperparameter (``--set baseline_style=sb3``) that picks an algorithm's class
+BASELINE_STYLE = "baseline_style"
+
+
+def styled_algorithms() -> list[str]:
+    """The algorithms that have a ``baseline_style``."""
+    return [name for name, spec in ALGORITHMS.items() if spec.styles]
+
+
+def baseline_style(algo: str, overrides: dict[str, Any]) -> str | None:
+    """The style a run of ``algo`` with these hyperparameters uses (``None``: no styles)."""
+    spec = ALGORITHMS[algo]
+    if not spec.styles:
+        return None
+    return overrides.get(BASELINE_STYLE) or next(iter(spec.styles))
 
 
 def constructor_keywords(cls) -> set[str]:
@@ -111,7 +157,12 @@ def constructor_keywords(cls) -> set[str]:
 def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dict[str, Any]):
     """The algorithm class and its keywords: thesis defaults updated by ``overrides``."""
     spec = ALGORITHMS[algo]
-    cls = spec.load_class()
+    overrides = dict(overrides)
+    style = overrides.pop(BASELINE_STYLE, None)
+    try:
+        cls = spec.load_class(style)
+    except ValueError as err:
+        raise ValueError(f"{algo}: {err}") from None
     accepted = constructor_keywords(cls)
     for key in overrides:
         if key not in accepted:

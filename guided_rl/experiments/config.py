@@ -12,6 +12,9 @@ from typing import Any
 
 REGIMES = ("full", "partial", "guided")
 REPLAY_MIXINGS = ("step", "sample")
+#: how a time-limit cut enters the value targets: SB3 bootstraps it; OpenAI baselines (the
+#: thesis's code) treats it as terminal
+TRUNCATIONS = ("bootstrap", "terminal")
 
 
 def _suggest(word: str, choices) -> str:
@@ -51,6 +54,9 @@ class TrainConfig:
     """Fraction of training at which ``p_full`` reaches 0 (the thesis: mid-training)."""
     replay_mixing: str = "step"
     """Guided off-policy only: ``step`` (the thesis) or ``sample`` (mix at sampling time)."""
+    truncation: str = "bootstrap"
+    """A time-limit cut: ``bootstrap`` the value of the last state (SB3) or ``terminal``
+    (OpenAI baselines, as the thesis ran)."""
     report_gamma: float = 0.95
     """Discount of the logged ``discounted_return`` (0.95: the thesis's RockSample metric)."""
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -123,6 +129,11 @@ class TrainConfig:
         if self.replay_mixing not in REPLAY_MIXINGS:
             raise ValueError(
                 f"unknown replay_mixing {self.replay_mixing!r}; expected one of {REPLAY_MIXINGS}"
+            )
+        if self.truncation not in TRUNCATIONS:
+            raise ValueError(
+                f"unknown truncation {self.truncation!r}{_suggest(self.truncation, TRUNCATIONS)}; "
+                f"expected one of {TRUNCATIONS}"
             )
         if not 0 <= self.report_gamma <= 1:
             raise ValueError(f"report_gamma must lie in [0, 1], got {self.report_gamma}")

@@ -13,12 +13,18 @@ from typing import Any
 
 from guided_rl.envs.mujoco import MUJOCO_TASKS as MUJOCO
 from guided_rl.experiments.config import TrainConfig
+from guided_rl.experiments.tasks import task_defaults
 
 # Reproductions run COPOS in safe mode: faithful mode reproduces the original's irreversible
 # collapse once a discrete policy has converged (eta at its floor, an exploding final step;
 # see docs/copos.md), so a faithful run's final return measures how long it ran after
 # convergence. Pass --set mode=faithful to a sweep for the original behaviour.
 COPOS_REPRODUCTION = {"mode": "safe"}
+
+# COPOS and TRPO collect the thesis's batch (5000 or 2000 steps) with 5 environments of
+# batch/5 steps each: the same batch and iterations, about twice the rate of one environment
+# (docs/experiments.md). --n-envs 1 --set n_steps=BATCH is the thesis's single environment.
+BATCH_ENVS = {"copos": 5, "trpo": 5}
 
 
 @dataclass(frozen=True)
@@ -30,6 +36,20 @@ class Cell:
     seeds: int = 50
     algo_kwargs: dict[str, Any] = field(default_factory=dict)
     """Hyperparameters of this cell beyond the defaults (COPOS: ``mode="safe"``)."""
+    n_envs: int = 1
+    """Environments that collect the task's on-policy batch together (``n_steps = batch/n_envs``)."""
+
+    def run_fields(self, task: str, n_envs: int | None = None) -> dict[str, Any]:
+        """The cell's ``n_envs`` (``n_envs`` given: that one) and hyperparameters on ``task``;
+        a cell that splits its batch gets ``n_steps = batch / n_envs``."""
+        n = self.n_envs if n_envs is None else n_envs
+        kwargs = dict(self.algo_kwargs)
+        if self.n_envs > 1 and n > 1:
+            batch = task_defaults(task).on_policy_batch
+            if batch % n:
+                raise ValueError(f"--n-envs {n} does not divide the batch {batch} of {task}")
+            kwargs["n_steps"] = batch // n
+        return {"n_envs": n, "algo_kwargs": kwargs}
 
 
 @dataclass(frozen=True)
@@ -63,6 +83,7 @@ class Preset:
             for cell in self.cells:
                 if (algos and cell.algo not in algos) or (regimes and cell.regime not in regimes):
                     continue
+                cell_fields = cell.run_fields(task, overrides.get("n_envs"))
                 for seed in range(
                     seed_start, seed_start + (cell.seeds if seeds is None else seeds)
                 ):
@@ -74,6 +95,7 @@ class Preset:
                             steps=max(1, int(round(budget * steps_scale))),
                             seed=seed,
                             **{
+                                "n_envs": cell_fields["n_envs"],
                                 **overrides,
                                 # --env-set values win over the preset's task options.
                                 "env_kwargs": {
@@ -82,7 +104,7 @@ class Preset:
                                 },
                                 # --set values win over the cell's own hyperparameters.
                                 "algo_kwargs": {
-                                    **cell.algo_kwargs,
+                                    **cell_fields["algo_kwargs"],
                                     **overrides.get("algo_kwargs", {}),
                                 },
                             },
@@ -109,7 +131,7 @@ def _cells(
 
     def cell(algo: str, regime: str) -> Cell:
         kwargs = dict(COPOS_REPRODUCTION) if algo == "copos" else {}
-        return Cell(algo, regime, seeds.get(algo, 50), kwargs)
+        return Cell(algo, regime, seeds.get(algo, 50), kwargs, BATCH_ENVS.get(algo, 1))
 
     return tuple(
         [cell(a, "full") for a in full]

@@ -22,9 +22,9 @@ from gymnasium import spaces
 from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
 
-from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_kwargs
+from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_kwargs, baseline_style
 from guided_rl.experiments.checkpoint import (
     CHECKPOINT_NAME,
     Checkpointer,
@@ -42,6 +42,21 @@ from guided_rl.guidance.buffer import GuidedReplayBuffer
 from guided_rl.guidance.callback import GuidanceCallback
 from guided_rl.guidance.schedules import make_schedule
 from guided_rl.wrappers.history import HistoryObservation
+
+
+class TruncationAsTermination(VecEnvWrapper):
+    """Time-limit cuts count as terminal, as in OpenAI baselines: SB3 bootstraps the value of
+    the last state only where ``info["TimeLimit.truncated"]`` is set, so it is cleared."""
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        for info in infos:
+            if info.get("TimeLimit.truncated"):
+                info["TimeLimit.truncated"] = False
+        return obs, rewards, dones, infos
 
 
 def history_options(config: TrainConfig) -> dict[str, Any]:
@@ -116,6 +131,8 @@ def build(config: TrainConfig):
         return make_env(config, env_mode, record_transitions=record)
 
     venv = DummyVecEnv([factory] * config.n_envs)
+    if config.truncation == "terminal":
+        venv = TruncationAsTermination(venv)
     venv.seed(config.seed)
     cls, kwargs = _algorithm(config, venv.action_space)
     if record:
@@ -176,7 +193,18 @@ def system_info() -> dict[str, Any]:
         "stable_baselines3": stable_baselines3.__version__,
         "sb3_contrib": sb3_contrib.__version__,
         "numpy": np.__version__,
+        # the simulators: a MuJoCo or Box2D release changes the physics, hence the numbers
+        **{name: _version(name) for name in ("mujoco", "box2d", "scipy")},
     }
+
+
+def _version(distribution: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(distribution)
+    except PackageNotFoundError:
+        return None
 
 
 RUN_FILES = (
@@ -254,6 +282,8 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
             "command": argv,
             "system": system_info(),
             "copos_mode": getattr(model, "mode", None),
+            "algorithm_class": f"{type(model).__module__}:{type(model).__qualname__}",
+            "baseline_style": baseline_style(config.algo, config.algo_kwargs),
         }
         (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
 

@@ -1,0 +1,304 @@
+"""TRPO and PPO as the thesis ran them: OpenAI baselines' ``trpo_mpi`` and ``ppo2``, rebuilt on
+sb3-contrib's TRPO and SB3's PPO (docs/baselines.md says what each differs from SB3 by).
+
+- :class:`RunningObsFilter`: the running mean/std observation filter both originals use, kept in
+  the policy's buffers, so ``model.save`` carries it and a loaded model acts the same.
+- :class:`BaselinesTRPO`: ``trpo_mpi``'s step: the filter (clip ±5) updated once per iteration
+  before π_old is recorded; the KL summed over action dimensions, averaged over states; the Fisher
+  on every 5th sample; zero-start CG; the line search that accepts a finite step with
+  KL ≤ 1.5 ε and a surrogate that did not decrease; the critic on shuffled minibatches of 64 with
+  the last partial one dropped.
+- :class:`BaselinesPPO`: ``ppo2`` behind ``VecNormalize``: observations normalised (clip ±10)
+  and rewards divided by the running std of the discounted return (clip ±10).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib import TRPO
+from stable_baselines3 import PPO
+from stable_baselines3.common.preprocessing import get_flattened_obs_dim
+from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
+from torch.nn import functional as F
+
+from guided_rl.algos.copos.search import conjugate_gradient
+
+__all__ = ["BaselinesPPO", "BaselinesTRPO", "RunningObsFilter"]
+
+
+class RunningObsFilter(BaseFeaturesExtractor):
+    """``clip((x − mean) / std, ±clip)`` with running statistics in float64 buffers.
+
+    Starts at mean 0 and variance 1 (``sum 0, sum of squares count0, count count0``);
+    ``std = sqrt(max(E[x²] − mean², var_floor))``. baselines' ``RunningMeanStd`` (trpo_mpi):
+    ``count0 = var_floor = 1e-2``, clip 5. ``VecNormalize`` (ppo2): ``count0 = 1e-4``, clip 10
+    and an ε of 1e-8 under the square root, here a floor of 1e-8.
+    The statistics change only through :meth:`update`, which the algorithm calls once per
+    iteration, never inside ``forward``.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        clip: float = 5.0,
+        var_floor: float = 1e-2,
+        count0: float = 1e-2,
+    ):
+        dim = get_flattened_obs_dim(observation_space)
+        super().__init__(observation_space, features_dim=dim)
+        self.clip = float(clip)
+        self.var_floor = float(var_floor)
+        self.register_buffer("obs_sum", th.zeros(dim, dtype=th.float64))
+        self.register_buffer("obs_sumsq", th.full((dim,), count0, dtype=th.float64))
+        self.register_buffer("obs_count", th.tensor(count0, dtype=th.float64))
+
+    @property
+    def mean(self) -> th.Tensor:
+        return self.obs_sum / self.obs_count
+
+    @property
+    def std(self) -> th.Tensor:
+        var = self.obs_sumsq / self.obs_count - self.mean**2
+        return th.sqrt(th.clamp(var, min=self.var_floor))
+
+    def update(self, x: th.Tensor) -> None:
+        """Add a batch of (preprocessed, flattened) observations to the statistics."""
+        x = x.reshape(x.shape[0], -1).double()
+        with th.no_grad():
+            self.obs_sum += x.sum(dim=0)
+            self.obs_sumsq += (x**2).sum(dim=0)
+            self.obs_count += x.shape[0]
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        x = observations.reshape(observations.shape[0], -1)
+        z = (x.double() - self.mean) / self.std
+        return th.clamp(z, -self.clip, self.clip).to(observations.dtype)
+
+
+def _with_filter(policy_kwargs: dict[str, Any] | None, **filter_kwargs: Any) -> dict[str, Any]:
+    kwargs = dict(policy_kwargs or {})
+    kwargs.setdefault("features_extractor_class", RunningObsFilter)
+    kwargs.setdefault("features_extractor_kwargs", filter_kwargs)
+    return kwargs
+
+
+def _update_filter(policy: Any, raw_obs: th.Tensor) -> None:
+    extractor = policy.features_extractor
+    if isinstance(extractor, RunningObsFilter):
+        from stable_baselines3.common.preprocessing import preprocess_obs
+
+        extractor.update(preprocess_obs(raw_obs, policy.observation_space))
+
+
+def _torch_distribution(policy: Any, obs: th.Tensor) -> th.distributions.Distribution:
+    """π(·|obs) as a fresh torch distribution. (SB3's ``get_distribution`` returns its one
+    ``action_dist`` object, overwritten by the next call: never keep it as π_old.)"""
+    return policy.get_distribution(obs).distribution
+
+
+def _sum_dims(x: th.Tensor) -> th.Tensor:
+    return x.sum(dim=-1) if x.dim() > 1 else x
+
+
+def _summed_kl(old: th.distributions.Distribution, new: th.distributions.Distribution) -> th.Tensor:
+    """Per-state KL(old‖new), summed over action dimensions (baselines' ``pd.kl``)."""
+    return _sum_dims(th.distributions.kl_divergence(old, new))
+
+
+def _log_prob(dist: th.distributions.Distribution, actions: th.Tensor) -> th.Tensor:
+    return _sum_dims(dist.log_prob(actions))
+
+
+class BaselinesTRPO(TRPO):
+    """TRPO with the step of OpenAI baselines' ``trpo_mpi`` (the thesis's TRPO baseline).
+
+    Takes sb3-contrib TRPO's keywords; ``target_kl`` is the bound on the mean over states of the
+    KL summed over action dimensions. Extra keywords:
+
+    :param obs_clip: clip of the filtered observations (5); ``None`` disables the filter
+    :param fisher_subsample: the Fisher-vector product uses every k-th sample (5)
+    :param kl_tolerance: the line search accepts KL ≤ ``kl_tolerance · target_kl`` (1.5)
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        obs_clip: float | None = 5.0,
+        fisher_subsample: int = 5,
+        kl_tolerance: float = 1.5,
+        **kwargs: Any,
+    ):
+        if obs_clip is not None:
+            kwargs["policy_kwargs"] = _with_filter(
+                kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-2, count0=1e-2
+            )
+        if fisher_subsample < 1:
+            raise ValueError(f"fisher_subsample must be >= 1, got {fisher_subsample}")
+        self.obs_clip = obs_clip
+        self.fisher_subsample = int(fisher_subsample)
+        self.kl_tolerance = float(kl_tolerance)
+        super().__init__(policy, env, **kwargs)
+
+    def _actor_params(self) -> list[th.nn.Parameter]:
+        return [p for n, p in self.policy.named_parameters() if "value" not in n]
+
+    def train(self) -> None:
+        policy = self.policy
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        data = next(iter(self.rollout_buffer.get(batch_size=None)))
+        # Once per iteration, before π_old is recorded: old and new policy see the same filter.
+        _update_filter(policy, data.observations)
+        obs = data.observations
+        actions = data.actions
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions.long().flatten()
+        adv = data.advantages
+        if self.normalize_advantage:
+            adv = (adv - adv.mean()) / max(float(adv.std(unbiased=False)), 1e-8)
+        params = self._actor_params()
+        flat_before = th.nn.utils.parameters_to_vector(params).detach().clone()
+        sub = obs[:: self.fisher_subsample]
+        with th.no_grad():
+            old = _torch_distribution(policy, obs)
+            old_logp = _log_prob(old, actions)
+            old_sub = _torch_distribution(policy, sub)
+
+        def surrogate_and_kl() -> tuple[th.Tensor, th.Tensor]:
+            dist = _torch_distribution(policy, obs)
+            surr = (th.exp(_log_prob(dist, actions) - old_logp) * adv).mean()
+            return surr, _summed_kl(old, dist).mean()
+
+        surr, _ = surrogate_and_kl()
+        surr_before = surr.item()
+        g = th.cat([x.reshape(-1) for x in th.autograd.grad(surr, params)]).detach()
+        accepted, steps_tried = 0.0, 0
+        if not np.allclose(g.cpu().numpy(), 0.0):  # baselines: "Got zero gradient"
+            kl_sub = _summed_kl(old_sub, _torch_distribution(policy, sub)).mean()
+            grad_kl = th.cat([x.reshape(-1) for x in th.autograd.grad(kl_sub, params, create_graph=True)])
+
+            def fvp(v: th.Tensor) -> th.Tensor:
+                hv = th.autograd.grad((grad_kl * v).sum(), params, retain_graph=True)
+                return th.cat([x.reshape(-1) for x in hv]).detach() + self.cg_damping * v
+
+            stepdir = conjugate_gradient(fvp, g, max_iter=self.cg_max_steps)
+            shs = 0.5 * float(stepdir.dot(fvp(stepdir)))
+            fullstep = stepdir / math.sqrt(max(shs, 1e-20) / self.target_kl)
+            stepsize = 1.0
+            for _ in range(self.line_search_max_iter):
+                steps_tried += 1
+                th.nn.utils.vector_to_parameters(flat_before + stepsize * fullstep, params)
+                with th.no_grad():
+                    new_surr, kl = (float(t) for t in surrogate_and_kl())
+                finite = math.isfinite(new_surr) and math.isfinite(kl)
+                if finite and kl <= self.kl_tolerance * self.target_kl and new_surr >= surr_before:
+                    accepted = 1.0
+                    break
+                stepsize *= self.line_search_shrinking_factor
+            else:
+                th.nn.utils.vector_to_parameters(flat_before, params)
+        with th.no_grad():
+            _, kl_applied = surrogate_and_kl()
+        value_losses = self._update_critic(obs, data.returns)
+        self._n_updates += 1
+        rec = self.logger.record
+        rec("train/kl", float(kl_applied))
+        rec("train/line_search_accepted", accepted)
+        rec("train/line_search_steps", steps_tried)
+        rec("train/value_loss", float(np.mean(value_losses)) if value_losses else float("nan"))
+        rec(
+            "train/explained_variance",
+            explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()),
+        )
+        if hasattr(policy, "log_std"):
+            rec("train/std", th.exp(policy.log_std).mean().item())
+        rec("train/n_updates", self._n_updates, exclude="tensorboard")
+
+    def _update_critic(self, obs: th.Tensor, returns: th.Tensor) -> list[float]:
+        """``n_critic_updates`` epochs of shuffled minibatches, the partial one dropped."""
+        n = obs.shape[0]
+        bs = min(self.batch_size, n)
+        losses = []
+        for _ in range(self.n_critic_updates):
+            perm = th.as_tensor(np.random.permutation(n), device=obs.device)
+            for start in range(0, n - bs + 1, bs):
+                idx = perm[start : start + bs]
+                values = self.policy.predict_values(obs[idx]).flatten()
+                loss = F.mse_loss(values, returns[idx])
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                self.policy.optimizer.step()
+                losses.append(loss.item())
+        return losses
+
+
+class _ScaledRewards(VecEnvWrapper):
+    """VecNormalize's reward half over ``venv``, with its statistics held by the algorithm
+    (so they are saved with the model): ``r / sqrt(var(discounted return) + ε)``, clipped."""
+
+    def __init__(self, venv: VecEnv, owner: BaselinesPPO):
+        super().__init__(venv)
+        self.owner = owner
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        o = self.owner
+        o.discounted_returns = o.discounted_returns * o.gamma + rewards
+        o.return_rms.update(o.discounted_returns)
+        scaled = np.clip(rewards / np.sqrt(o.return_rms.var + 1e-8), -o.reward_clip, o.reward_clip)
+        o.discounted_returns[dones] = 0.0
+        return obs, scaled.astype(np.float32), dones, infos
+
+
+class BaselinesPPO(PPO):
+    """PPO as baselines' ``ppo2`` ran it behind ``VecNormalize``: observations normalised with a
+    running filter in the policy (clip ±10; updated after each iteration's epochs, so the batch is
+    collected and trained on with the same statistics), rewards divided by the running std of
+    the discounted return (clip ±10). Episode returns are logged unscaled.
+
+    :param obs_clip: clip of the filtered observations (10); ``None`` disables the filter
+    :param reward_clip: clip of the scaled rewards (10); ``None`` disables reward scaling
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        obs_clip: float | None = 10.0,
+        reward_clip: float | None = 10.0,
+        **kwargs: Any,
+    ):
+        if obs_clip is not None:
+            kwargs["policy_kwargs"] = _with_filter(
+                kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-8, count0=1e-4
+            )
+        self.obs_clip = obs_clip
+        self.reward_clip = reward_clip
+        self.return_rms = RunningMeanStd(shape=())
+        self.discounted_returns: np.ndarray | None = None
+        super().__init__(policy, env, **kwargs)
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps) -> bool:
+        if self.reward_clip is None:
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        if self.discounted_returns is None or len(self.discounted_returns) != env.num_envs:
+            self.discounted_returns = np.zeros(env.num_envs)
+        return super().collect_rollouts(_ScaledRewards(env, self), callback, rollout_buffer, n_rollout_steps)
+
+    def train(self) -> None:
+        super().train()
+        _update_filter(self.policy, th.as_tensor(self.rollout_buffer.observations).reshape(
+            self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs, -1
+        ))

@@ -1,0 +1,142 @@
+"""TRPO and PPO as the thesis ran them (guided_rl.algos.baselines, docs/baselines.md)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from sb3_contrib import TRPO
+from stable_baselines3 import PPO
+
+from guided_rl.algos.baselines import BaselinesPPO, BaselinesTRPO, RunningObsFilter
+from guided_rl.experiments.algorithms import algorithm_kwargs
+from guided_rl.experiments.tasks import task_defaults
+
+
+class LinearReward(gym.Env):
+    """3-dim actions, reward −|a − target|², observations far from 0 (the filter matters)."""
+
+    def __init__(self, reward_scale: float = 1.0):
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.reward_scale = reward_scale
+        self.t = 0
+
+    def _obs(self):
+        return (50.0 + 10.0 * self.np_random.standard_normal(4)).astype(np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self._obs(), {}
+
+    def step(self, action):
+        self.t += 1
+        reward = -float(np.sum((np.asarray(action) - 0.5) ** 2)) * self.reward_scale
+        return self._obs(), reward, False, self.t >= 20, {}
+
+
+def test_filter_statistics_and_clip():
+    space = spaces.Box(-np.inf, np.inf, shape=(2,))
+    filt = RunningObsFilter(space, clip=5.0, var_floor=1e-2, count0=1e-2)
+    x = th.tensor(np.random.default_rng(0).normal([3.0, -1.0], [2.0, 0.001], size=(5000, 2)))
+    filt.update(x)
+    n = 5000 + 1e-2
+    assert th.allclose(filt.mean, x.sum(0) / n)
+    assert filt.std[0] == pytest.approx(2.0, rel=0.05)
+    assert float(filt.std[1]) == pytest.approx(0.1)  # the floor sqrt(1e-2)
+    z = filt(th.tensor([[1000.0, 0.0]], dtype=th.float32))
+    assert float(z[0, 0]) == 5.0 and float(z[0, 1]) == pytest.approx(5.0)  # clipped
+
+
+def test_trpo_filter_updates_once_per_iteration_before_the_step():
+    model = BaselinesTRPO("MlpPolicy", LinearReward(), n_steps=200, seed=0)
+    model.learn(600)
+    filt = model.policy.features_extractor
+    assert isinstance(filt, RunningObsFilter)
+    assert float(filt.obs_count) == pytest.approx(1e-2 + 3 * 200)
+    assert filt.mean.numpy() == pytest.approx(np.full(4, 50.0), abs=2.0)
+    assert model.policy.features_extractor is model.policy.pi_features_extractor  # critic too
+
+
+def _applied_kl(model, init: list[th.Tensor]) -> float:
+    """KL(π_init‖π_now), summed over action dims, averaged over the last batch (current filter)."""
+    obs = th.as_tensor(model.rollout_buffer.observations).reshape(-1, 4)
+    params = model._actor_params()
+    now = [p.detach().clone() for p in params]
+    with th.no_grad():
+        new = model.policy.get_distribution(obs).distribution
+        for p, q in zip(params, init, strict=True):
+            p.copy_(q)
+        old = model.policy.get_distribution(obs).distribution
+        for p, q in zip(params, now, strict=True):
+            p.copy_(q)
+    return float(th.distributions.kl_divergence(old, new).sum(-1).mean())
+
+
+def test_trpo_bounds_the_kl_summed_over_action_dimensions():
+    """The line search accepts KL ≤ 1.5 ε of the KL *summed* over the 3 action dimensions;
+    sb3-contrib's TRPO bounds the mean over dimensions, in effect 3 ε."""
+    eps = 0.01
+    for seed in range(3):
+        model = BaselinesTRPO("MlpPolicy", LinearReward(), n_steps=400, seed=seed, target_kl=eps)
+        init = [p.detach().clone() for p in model._actor_params()]
+        model.learn(400)
+        kl = _applied_kl(model, init)
+        assert 0.2 * eps < kl <= 1.5 * eps + 1e-9, (seed, kl)
+
+
+def test_algorithm_styles_pick_the_class():
+    task = task_defaults("guided_rl/Hopper-POMDP-v0")
+    assert algorithm_kwargs("trpo", task, False, {})[0] is BaselinesTRPO
+    assert algorithm_kwargs("ppo", task, False, {})[0] is BaselinesPPO
+    assert algorithm_kwargs("trpo", task, False, {"baseline_style": "sb3"})[0] is TRPO
+    assert algorithm_kwargs("ppo", task, False, {"baseline_style": "sb3"})[0] is PPO
+    with pytest.raises(ValueError, match="unknown baseline_style 'sb4'"):
+        algorithm_kwargs("trpo", task, False, {"baseline_style": "sb4"})
+    with pytest.raises(ValueError, match="copos: baseline_style applies only to"):
+        algorithm_kwargs("copos", task, False, {"baseline_style": "sb3"})
+
+
+def test_ppo_scales_rewards_and_logs_them_unscaled():
+    model = BaselinesPPO("MlpPolicy", LinearReward(reward_scale=1000.0), n_steps=256, batch_size=64, seed=0)
+    model.learn(512)
+    stored = np.abs(model.rollout_buffer.rewards)
+    assert stored.max() <= 10.0  # clipped, scaled by the running return std
+    assert stored.mean() < 5.0  # raw rewards are ~ −1000 per step
+    assert model.return_rms.count > 512  # updated every step
+    assert float(model.policy.features_extractor.obs_count) == pytest.approx(1e-4 + 512)
+
+
+@pytest.mark.parametrize("algo", ["trpo", "ppo"])
+def test_saved_model_acts_the_same_after_loading(tmp_path, algo):
+    """The filter's statistics travel in model.zip: the loaded model's actions are identical."""
+    out = tmp_path / algo
+    cmd = [sys.executable, "-m", "guided_rl.cli", "train", "--task", "guided_rl/Hopper-POMDP-v0",
+           "--algo", algo, "--regime", "partial", "--steps", "768", "--seed", "0", "--out", str(out),
+           "--set", "n_steps=256", *(["--set", "batch_size=64"] if algo == "ppo" else [])]
+    subprocess.run(cmd, check=True, capture_output=True)
+    meta = json.loads((out / "config.json").read_text())["_meta"]
+    assert meta["baseline_style"] == "baselines"
+    cls = {"trpo": BaselinesTRPO, "ppo": BaselinesPPO}[algo]
+    assert meta["algorithm_class"] == f"{cls.__module__}:{cls.__qualname__}"
+    model = cls.load(out / "model.zip", device="cpu")
+    filt = model.policy.features_extractor
+    assert float(filt.obs_count) > 512  # trained statistics, not the initial ones
+    obs = np.random.default_rng(0).normal(size=(32, *model.observation_space.shape)).astype(np.float32)
+    first, _ = model.predict(obs, deterministic=True)
+    again, _ = cls.load(out / "model.zip", device="cpu").predict(obs, deterministic=True)
+    np.testing.assert_array_equal(first, again)
+    # ... and the statistics matter: without them the same weights act differently
+    with th.no_grad():
+        filt.obs_sum.zero_()
+        filt.obs_sumsq.fill_(1.0)
+        filt.obs_count.fill_(1.0)
+    fresh, _ = model.predict(obs, deterministic=True)
+    assert not np.array_equal(first, fresh)
