@@ -265,6 +265,16 @@ def _add_report(sub) -> None:
         action="store_true",
         help="leave out unfinished runs (by default they are included and flagged)",
     )
+    p.add_argument(
+        "--summary",
+        help="merge the finished cells into this summary.csv (e.g. docs/results/summary.csv)",
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        help="the cells' variant in --summary: preset (default; those runs must be a preset's), "
+        "a short name such as faithful, or ALGORITHM=NAME (repeatable), e.g. TRPO=sb3",
+    )
 
 
 def _report(args: argparse.Namespace, argv: list[str]) -> int:
@@ -277,8 +287,27 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
         runs = [r for r in find_runs(args.runs) if (Path(r) / "summary.json").exists()]
         if not runs:
             raise ValueError(f"no finished run under {', '.join(args.runs)}")
-    path = build_report(runs, args.out, n_boot=args.n_boot, seed=args.seed)
-    print(f"grl report: wrote {path}")
+    path = build_report(
+        runs, args.out, n_boot=args.n_boot, seed=args.seed, summary=args.summary,
+        variant=args.variant or ["preset"],
+    )
+    print(f"grl report: wrote {path}" + (f" and {args.summary}" if args.summary else ""))
+    return 0
+
+
+def _summary(args: argparse.Namespace, argv: list[str]) -> int:
+    import pandas as pd
+
+    from guided_rl.analysis.summary import merge_summary, parse_variants, summary_rows
+
+    frames = []
+    for name in args.runs_csv:
+        try:
+            frames.append(pd.read_csv(name))
+        except (OSError, pd.errors.ParserError) as err:
+            raise ValueError(f"cannot read {name}: {err}") from None
+    merged = merge_summary(args.out, summary_rows(pd.concat(frames), parse_variants(args.variant)))
+    print(f"grl summary: {args.out} has {len(merged)} cells")
     return 0
 
 
@@ -305,6 +334,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_sweep(sub)
     _add_report(sub)
+    summ = sub.add_parser(
+        "summary",
+        help="merge the cells of earlier reports' runs.csv into a summary.csv",
+        description="Cells of reports whose run folders are not on this machine, from their "
+        "runs.csv (finished runs only), merged into a summary.csv under a variant name.",
+    )
+    summ.add_argument("runs_csv", nargs="+", help="runs.csv files written by grl report")
+    summ.add_argument(
+        "--variant",
+        action="append",
+        required=True,
+        help="the cells' variant: NAME for all, or ALGORITHM=NAME (repeatable), e.g. TRPO=sb3",
+    )
+    summ.add_argument("--out", required=True, help="the summary.csv to merge into")
     sub.add_parser("tasks", help="list the registered guided_rl tasks")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
     demo = sub.add_parser(
@@ -321,6 +364,7 @@ COMMANDS = {
     "train": _train,
     "sweep": _sweep,
     "report": _report,
+    "summary": _summary,
     "tasks": _tasks,
     "presets": _presets,
     "demo": _demo,

@@ -140,3 +140,23 @@ def test_saved_model_acts_the_same_after_loading(tmp_path, algo):
         filt.obs_count.fill_(1.0)
     fresh, _ = model.predict(obs, deterministic=True)
     assert not np.array_equal(first, fresh)
+
+
+def test_terminal_truncation_does_not_bootstrap(tmp_path):
+    """With ``truncation="terminal"`` the reward stored at a time-limit cut is the env's own;
+    with the default SB3 adds γ·V(last state) to it."""
+    from guided_rl.experiments.config import TrainConfig
+    from guided_rl.experiments.train import build
+
+    stored = {}
+    for truncation in ("bootstrap", "terminal"):
+        config = TrainConfig(
+            task="guided_rl/RockSample-4-4-v0", algo="trpo", regime="partial", steps=400,
+            truncation=truncation, algo_kwargs={"n_steps": 400}, env_kwargs={"max_episode_steps": 5},
+        )
+        venv, model, *_ = build(config)
+        model.learn(400)
+        stored[truncation] = model.rollout_buffer.rewards.flatten().copy()
+    # RockSample's rewards are whole numbers; a bootstrapped value is not
+    assert np.array_equal(stored["terminal"], np.round(stored["terminal"]))
+    assert not np.array_equal(stored["bootstrap"], np.round(stored["bootstrap"]))

@@ -395,8 +395,29 @@ def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
     return lines
 
 
+def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> None:
+    """Every finished run summarised as variant ``preset`` must be exactly what a preset makes."""
+    import json
+
+    from guided_rl.analysis.summary import preset_mismatch
+
+    named = runs["algorithm"].map(lambda a: variants.get(a, variants.get(""))) == "preset"
+    for path in runs[runs["finished"].astype(bool) & named]["path"]:
+        config = json.loads((Path(path) / "config.json").read_text())
+        mismatch = preset_mismatch(config)
+        if mismatch:
+            raise ValueError(
+                f"{path} is not a preset run ({mismatch}); name its variant with --variant"
+            )
+
+
 def build_report(
-    paths: list[str | Path], out: str | Path, n_boot: int = N_BOOT, seed: int = 0
+    paths: list[str | Path],
+    out: str | Path,
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    summary: str | Path | None = None,
+    variant: str | list[str] = "preset",
 ) -> Path:
     """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
 
@@ -412,6 +433,9 @@ def build_report(
         out: output folder (created).
         n_boot: bootstrap resamples for bands and CIs.
         seed: seed of every bootstrap; the same inputs and seed give identical files.
+        summary: a ``summary.csv`` to merge this report's finished cells into (see
+            :mod:`guided_rl.analysis.summary`), as variant ``variant`` (``NAME`` or a list of
+            ``NAME`` / ``ALGORITHM=NAME``); runs named ``preset`` must be exactly a preset's.
 
     Returns:
         The path of ``report.md``.
@@ -421,6 +445,11 @@ def build_report(
             read (the message names the file).
     """
     runset = load_runs(list(paths))
+    if summary is not None:
+        from guided_rl.analysis.summary import parse_variants
+
+        variants = parse_variants(variant)
+        _check_preset_runs(runset.runs, variants)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = table_frame(runset)
@@ -459,4 +488,8 @@ def build_report(
     lines += _runs_section(runs, listed)
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
+    if summary is not None:
+        from guided_rl.analysis.summary import merge_summary, summary_rows
+
+        merge_summary(summary, summary_rows(runset.runs, variants))
     return report

@@ -1,0 +1,143 @@
+"""``docs/results/summary.csv``: the machine-readable record of every cell we have measured.
+
+One row per (task, observability, algorithm, variant), merged across experiments: a new report
+replaces the rows of its own cells and keeps every other row. ``variant`` is ``preset`` for runs
+made with the presets' defaults (checked against the presets) and a short name for anything else.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from guided_rl.analysis.runs import load_thesis_results
+from guided_rl.analysis.stats import mean_se
+
+SUMMARY_COLUMNS = [
+    "task",
+    "observability",
+    "algorithm",
+    "variant",
+    "seeds",
+    "steps",
+    "mean",
+    "se",
+    "thesis_mean",
+    "thesis_se",
+    "values",
+]
+_KEY = ["task", "observability", "algorithm", "variant"]
+# Fields of a run config that change how a run is logged or saved, not what it learns.
+_BOOKKEEPING = (
+    "progress_bar",
+    "progress_interval",
+    "checkpoint_interval",
+    "eval_interval",
+    "eval_episodes",
+)
+
+
+def check_variant_name(variant: str) -> None:
+    """A variant is a short name without spaces or commas (it is a CSV field and a label)."""
+    if not variant or any(c in variant for c in " ,\n\t"):
+        raise ValueError(f"--variant must be a short name without spaces or commas, got {variant!r}")
+
+
+def preset_mismatch(config: dict) -> str | None:
+    """``None`` if some preset makes exactly this run (same task, algorithm, regime, seed and
+    budget; every field that changes what is learned equal), else what differs."""
+    from guided_rl.experiments.config import TrainConfig
+    from guided_rl.experiments.presets import PRESETS
+
+    config = {k: v for k, v in config.items() if k != "_meta"}
+    run = TrainConfig.from_dict(config)
+    closest: list[str] | None = None
+    for preset in PRESETS.values():
+        if run.task not in preset.budgets:
+            continue
+        try:
+            candidates = preset.runs(
+                seeds=1, seed_start=run.seed, tasks=[run.task], algos=[run.algo], regimes=[run.regime]
+            )
+        except ValueError:
+            continue
+        for candidate in candidates:
+            diff = [d for d in candidate.differences(run) if d not in _BOOKKEEPING]
+            if not diff:
+                return None
+            if closest is None or len(diff) < len(closest):
+                mine, theirs = run.to_dict(), candidate.to_dict()
+                closest = [f"{d}={mine[d]!r} (preset {theirs[d]!r})" for d in diff]
+    return "no preset has this task, algorithm and regime" if closest is None else ", ".join(closest)
+
+
+def parse_variants(items: list[str] | str) -> dict[str, str]:
+    """``["sb3"]`` -> ``{"": "sb3"}``; ``["COPOS=safe-revert", "TRPO=sb3"]`` -> per algorithm
+    (as spelled in the thesis's tables); ``""`` is the default for the algorithms not named."""
+    variants: dict[str, str] = {}
+    for item in [items] if isinstance(items, str) else items:
+        algorithm, sep, name = item.rpartition("=")
+        check_variant_name(name)
+        variants[algorithm if sep else ""] = name
+    return variants
+
+
+def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFrame:
+    """Summary rows of the *finished* runs of a run table (``runs.csv`` or a report's runs):
+    one per (task, observability, algorithm), named ``variant`` (or ``variant[algorithm]``,
+    ``variant[""]`` for the rest)."""
+    variants = parse_variants(variant) if isinstance(variant, str) else dict(variant)
+    for name in variants.values():
+        check_variant_name(name)
+    finished = runs[runs["finished"].astype(bool)]
+    thesis = load_thesis_results()
+    ref = {(r.task, r.observability, r.algorithm): r for r in thesis.itertuples()}
+    rows = []
+    for (task, observability, algorithm), group in finished.groupby(
+        ["task", "observability", "algorithm"], sort=True
+    ):
+        group = group.sort_values("seed")
+        values = group["last40"].to_numpy(float)
+        mean, se, n = mean_se(values)
+        theirs = ref.get((task, observability, algorithm))
+        name = variants.get(algorithm, variants.get(""))
+        if name is None:
+            raise ValueError(f"no --variant names the {algorithm} cells")
+        rows.append(
+            {
+                "task": task,
+                "observability": observability,
+                "algorithm": algorithm,
+                "variant": name,
+                "seeds": n,
+                "steps": int(group["steps"].min()),
+                "mean": mean,
+                "se": se,
+                "thesis_mean": theirs.mean if theirs is not None else np.nan,
+                "thesis_se": theirs.se if theirs is not None else np.nan,
+                "values": " ".join(f"{v:.6g}" for v in values),
+            }
+        )
+    return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
+    """Write ``rows`` into the summary at ``path``: rows of the same cell and variant are
+    replaced, all others kept; sorted by task, observability, algorithm, variant."""
+    path = Path(path)
+    if path.exists():
+        old = pd.read_csv(path, dtype={"values": str}, keep_default_na=False, na_values=[""])
+        missing = [c for c in SUMMARY_COLUMNS if c not in old.columns]
+        if missing:
+            raise ValueError(f"{path} is not a summary (lacks {', '.join(missing)})")
+        keys = set(map(tuple, rows[_KEY].itertuples(index=False)))
+        keep = [tuple(r) not in keys for r in old[_KEY].itertuples(index=False)]
+        merged = pd.concat([old[keep][SUMMARY_COLUMNS], rows], ignore_index=True)
+    else:
+        merged = rows
+    merged = merged.sort_values(_KEY, kind="stable").reset_index(drop=True)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    merged.to_csv(path, index=False)
+    return merged

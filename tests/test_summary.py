@@ -1,0 +1,101 @@
+"""docs/results/summary.csv: one row per cell and variant, merged across reports."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from guided_rl.analysis import build_report
+from guided_rl.analysis.summary import SUMMARY_COLUMNS, merge_summary, preset_mismatch
+from guided_rl.cli import main
+from guided_rl.experiments.presets import get_preset
+from tests.test_analysis import make_run
+
+RS = "guided_rl/RockSample-4-4-v0"
+
+
+def _preset_run(root, name, algo, regime, seed, returns, budget=3_000_000, **changes):
+    """A run folder whose config is exactly table4.6's (plus ``changes``)."""
+    folder = make_run(root, name, RS, algo, regime, seed, returns, budget=budget)
+    config = get_preset("table4.6").runs(
+        seeds=1, seed_start=seed, tasks=[RS], algos=[algo], regimes=[regime]
+    )[0].to_dict()
+    config.update(changes)
+    (folder / "config.json").write_text(json.dumps(config))
+    return folder
+
+
+def test_preset_runs_are_recognised_and_deviations_named(tmp_path):
+    config = get_preset("table4.6").runs(seeds=1, tasks=[RS], algos=["copos"], regimes=["partial"])[0]
+    data = config.to_dict()
+    assert preset_mismatch(data) is None
+    data["checkpoint_interval"] = 7  # bookkeeping only
+    assert preset_mismatch(data) is None
+    data["algo_kwargs"] = {**data["algo_kwargs"], "mode": "faithful"}
+    assert "algo_kwargs" in preset_mismatch(data) and "faithful" in preset_mismatch(data)
+    data = config.to_dict() | {"steps": 1000}
+    assert "steps=1000" in preset_mismatch(data)
+
+
+def test_report_writes_and_merges_the_summary(tmp_path):
+    runs = tmp_path / "runs"
+    for seed, value in enumerate([8.0, 10.0, 12.0]):
+        _preset_run(runs, f"copos-guided/seed{seed}", "copos", "guided", seed, np.full(50, value))
+    _preset_run(runs, "trpo-partial/seed0", "trpo", "partial", 0, np.full(50, 8.5))
+    summary = tmp_path / "summary.csv"
+    # an earlier row of another cell is kept, and one of the same cell and variant replaced
+    pd.DataFrame(
+        [
+            ["Hopper", "full", "COPOS", "preset", 2, 10**6, 1.0, 0.1, 1899.34, 81.8, "1 1"],
+            ["RockSample(4,4)", "partial", "COPOS-guided", "preset", 1, 1, 0.0, 0.0, 0, 0, "0"],
+        ],
+        columns=SUMMARY_COLUMNS,
+    ).to_csv(summary, index=False)
+    build_report([runs], tmp_path / "report", n_boot=50, summary=summary)
+    table = pd.read_csv(summary, dtype={"values": str})
+    assert list(table.columns) == SUMMARY_COLUMNS
+    assert len(table) == 3
+    guided = table[table["algorithm"] == "COPOS-guided"].iloc[0]
+    assert guided["seeds"] == 3 and guided["mean"] == pytest.approx(10.0)
+    assert guided["se"] == pytest.approx(np.std([8, 10, 12], ddof=1) / np.sqrt(3))
+    assert guided["values"] == "8 10 12" and guided["steps"] == 5000
+    assert guided["observability"] == "partial" and guided["thesis_mean"] == pytest.approx(11.83)
+    assert table[table["algorithm"] == "COPOS"]["task"].tolist() == ["Hopper"]
+
+
+def test_a_non_preset_run_needs_a_variant_name(tmp_path, capsys):
+    runs = tmp_path / "runs"
+    _preset_run(runs, "copos-partial/seed0", "copos", "partial", 0, np.full(50, 7.0),
+                algo_kwargs={"mode": "faithful", "n_steps": 1000})
+    summary = tmp_path / "summary.csv"
+    argv = ["report", str(runs), "--out", str(tmp_path / "r"), "--n-boot", "20", "--summary", str(summary)]
+    assert main(argv) == 2
+    assert "not a preset run" in capsys.readouterr().err
+    assert not summary.exists() and not (tmp_path / "r").exists()  # nothing written
+    assert main([*argv, "--variant", "faithful"]) == 0
+    assert pd.read_csv(summary)["variant"].tolist() == ["faithful"]
+
+
+def test_summary_from_earlier_runs_csv_per_algorithm(tmp_path):
+    runs_csv = tmp_path / "runs.csv"
+    pd.DataFrame(
+        {
+            "task": ["Hopper"] * 3,
+            "algorithm": ["TRPO", "TRPO", "COPOS"],
+            "observability": ["partial"] * 3,
+            "seed": [1, 0, 0],
+            "finished": [True, True, False],
+            "steps": [1e6, 1e6, 5e5],
+            "last40": [900.0, 800.0, 100.0],
+        }
+    ).to_csv(runs_csv, index=False)
+    out = tmp_path / "summary.csv"
+    assert main(["summary", str(runs_csv), "--variant", "old", "--variant", "TRPO=sb3", "--out", str(out)]) == 0
+    table = pd.read_csv(out, dtype={"values": str})
+    assert table["variant"].tolist() == ["sb3"]  # the unfinished COPOS run gives no cell
+    assert table["values"].iloc[0] == "800 900"  # ordered by seed
+    merge_summary(out, table)  # idempotent
+    assert len(pd.read_csv(out)) == 1
