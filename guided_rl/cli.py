@@ -374,8 +374,13 @@ COMMANDS = {
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    from guided_rl.experiments.sweep import SweepStopped
+
     try:
         return COMMANDS[args.command](args, argv)
+    except SweepStopped as stop:
+        print(f"grl {args.command}: {stop}", file=sys.stderr)
+        return 128 + stop.signum
     except ValueError as err:
         print(f"grl {args.command}: error: {err}", file=sys.stderr)
         return 2

@@ -199,7 +199,7 @@ def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     """Atomically write ``payload`` (pickled, with a sha256 checksum) to ``path``."""
     body = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
     digest = hashlib.sha256(body).hexdigest().encode()
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # unique to its writer
     with open(tmp, "wb") as f:
         f.write(MAGIC + digest + b"\n" + body)
         f.flush()

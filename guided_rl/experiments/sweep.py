@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -16,8 +17,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from guided_rl.experiments.config import TrainConfig
+from guided_rl.experiments.lock import is_locked
 from guided_rl.experiments.presets import short_name
 from guided_rl.experiments.train import run_state
 
@@ -131,14 +134,65 @@ def _summary_text(run: SweepRun) -> str:
 
 
 # ---------------------------------------------------------------------- local processes
+class SweepStopped(Exception):
+    """SIGTERM or SIGINT stopped a sweep; its runs were stopped too and resume on a rerun."""
+
+    def __init__(self, signum: int, stopped: int):
+        self.signum = signum
+        name = signal.Signals(signum).name
+        super().__init__(
+            f"stopped by {name}; {stopped} running run(s) stopped with it, each resumes from its "
+            "last checkpoint: rerun the same command"
+        )
+
+
+def _raise_stop(signum: int, frame: Any) -> None:
+    raise SweepStopped(signum, 0)
+
+
+def _stop_children(active: dict, grace: float = 60.0) -> None:
+    """SIGTERM every child, wait for it (SIGKILL after ``grace`` seconds): nobody is orphaned."""
+    for proc in active:
+        if proc.poll() is None:
+            proc.terminate()
+    deadline = time.monotonic() + grace
+    for proc in active:
+        try:
+            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
 def _run_local(todo: list[SweepRun], workers: int, address, status, total, echo, out) -> None:
+    previous = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    active: dict[subprocess.Popen, tuple[SweepRun, float, Path]] = {}
+    try:
+        _run_local_loop(todo, workers, status, total, echo, out, active)
+    except (SweepStopped, KeyboardInterrupt) as stop:
+        for sig in previous:  # a second signal must not interrupt the clean-up
+            signal.signal(sig, signal.SIG_IGN)
+        running = sum(proc.poll() is None for proc in active)
+        _stop_children(active)
+        signum = stop.signum if isinstance(stop, SweepStopped) else signal.SIGINT
+        raise SweepStopped(signum, running) from None
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _run_local_loop(todo, workers, status, total, echo, out, active) -> None:
     configs_dir = out / ".sweep"
     configs_dir.mkdir(parents=True, exist_ok=True)
     pending = list(todo)
-    active: dict[subprocess.Popen, tuple[SweepRun, float, Path]] = {}
     while pending or active:
         while pending and len(active) < workers:
             run = pending.pop(0)
+            holder = is_locked(run.out)
+            if holder:  # another grl train or sweep is writing it: never a second writer
+                status[run.name] = f"skipped: in use by {holder}"
+                _progress(status, total, run.name, status[run.name], time.perf_counter(), echo)
+                continue
             cfg = configs_dir / (run.name.replace("/", "__") + ".json")
             cfg.write_text(json.dumps(run.config.to_dict(), indent=2))
             log = run.out.parent / f"{run.out.name}.log"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import io
 import json
+import os
 import pickle
 import platform
 import shutil
@@ -36,6 +37,7 @@ from guided_rl.experiments.checkpoint import (
 )
 from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.evaluation import PeriodicEvaluation
+from guided_rl.experiments.lock import RunLock
 from guided_rl.experiments.logging import RunLogger, last40
 from guided_rl.experiments.tasks import make_task, task_defaults
 from guided_rl.guidance.buffer import GuidedReplayBuffer
@@ -261,8 +263,18 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
         _check_same_config(config, out)
     if state == "finished":
         return json.loads((out / "summary.json").read_text())
+    # One writer per folder, for the whole run; a second process gets a one-line error.
+    with RunLock(out):
+        return _train_locked(config, out, argv)
+
+
+def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dict[str, Any]:
+    state = run_state(out)  # again: another writer may have finished it before we got the lock
+    if state != "new":
+        _check_same_config(config, out)
+    if state == "finished":
+        return json.loads((out / "summary.json").read_text())
     checkpoint = read_checkpoint(out / CHECKPOINT_NAME) if state == "resumable" else None
-    out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(config.threads)
     set_random_seed(config.seed)
 
@@ -335,7 +347,7 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
         "steps_per_s": round(remaining / wall, 1) if wall > 0 and remaining > 0 else None,
     }
     # Written last and atomically: its presence marks the run finished.
-    tmp = out / "summary.json.tmp"
+    tmp = out / f"summary.json.{os.getpid()}.tmp"
     tmp.write_text(json.dumps(summary, indent=2) + "\n")
     tmp.replace(out / "summary.json")
     (out / CHECKPOINT_NAME).unlink(missing_ok=True)
