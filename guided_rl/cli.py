@@ -67,6 +67,13 @@ def _add_train(sub) -> None:
         help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
     )
     p.add_argument(
+        "--history-across-episodes",
+        action="store_const",
+        const=False,
+        dest="clear_history_on_reset",
+        help="keep the previous episode's frames at a reset (the original LunarLander-POMDP)",
+    )
+    p.add_argument(
         "--history-length",
         type=int,
         dest="history_length",
@@ -113,6 +120,7 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "replay_mixing",
         "truncation",
         "history_length",
+        "clear_history_on_reset",
         *RUN_OPTIONS,
     ):
         value = getattr(args, name)
@@ -185,6 +193,13 @@ def _add_sweep(sub) -> None:
         "--truncation",
         help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
     )
+    p.add_argument(
+        "--history-across-episodes",
+        action="store_const",
+        const=False,
+        dest="clear_history_on_reset",
+        help="keep the previous episode's frames at a reset (the original LunarLander-POMDP)",
+    )
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -201,7 +216,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
     if args.env_kwargs:
         overrides["env_kwargs"] = _parse_assignments(args.env_kwargs, "--env-set")
-    for name in (*RUN_OPTIONS, "truncation"):
+    for name in (*RUN_OPTIONS, "truncation", "clear_history_on_reset"):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     if args.preset:

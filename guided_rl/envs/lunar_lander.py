@@ -8,7 +8,14 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from gymnasium.envs.box2d.lunar_lander import FPS, LEG_DOWN, SCALE, VIEWPORT_H, LunarLander
+from gymnasium.envs.box2d.lunar_lander import (
+    FPS,
+    LEG_DOWN,
+    SCALE,
+    VIEWPORT_H,
+    VIEWPORT_W,
+    LunarLander,
+)
 
 from guided_rl.wrappers.partial import noise_generator
 
@@ -20,6 +27,23 @@ __all__ = ["LunarLanderPOMDP", "NoisyLunarLander", "band_to_obs_y"]
 _H = VIEWPORT_H / SCALE
 _OBS_Y_ORIGIN = _H / 4 + LEG_DOWN / SCALE
 _OBS_Y_SCALE = _H / 2
+
+
+#: ``y_scale="original"``: the original LunarLander-POMDP (and gym's LunarLander-v2 before
+#: 2018-08) divided y by W/2 instead of H/2, so its y is 2/3 of ours (start 0.94 instead of 1.41)
+#: and its reward shaping, -100·sqrt(x² + y²) + ..., weighs height less.
+ORIGINAL_Y_FACTOR = VIEWPORT_H / VIEWPORT_W
+
+
+def _shaping(obs: np.ndarray) -> float:
+    """LunarLander's potential: -100·|(x, y)| - 100·|(vx, vy)| - 100·|angle| + 10·legs."""
+    return (
+        -100.0 * math.hypot(float(obs[0]), float(obs[1]))
+        - 100.0 * math.hypot(float(obs[2]), float(obs[3]))
+        - 100.0 * abs(float(obs[4]))
+        + 10.0 * float(obs[6])
+        + 10.0 * float(obs[7])
+    )
 
 
 def band_to_obs_y(fraction: float) -> float:
@@ -63,9 +87,14 @@ class _LunarLanderTask(gym.Env):
         """Step the base env; reward and termination are the base env's, the views are the
         task's (``_views``, which draws Noisy-LunarLander's noise for this step)."""
         obs, reward, terminated, truncated, base_info = self.base.step(action)
+        obs, reward = self._rescale(obs, float(reward), terminated)
         partial, info = self._views(obs)
         base_info.update(info)
         return partial, reward, terminated, truncated, base_info
+
+    def _rescale(self, obs: np.ndarray, reward: float, terminated: bool) -> tuple[np.ndarray, float]:
+        """Hook for another observation scale (and the reward shaping that follows from it)."""
+        return obs, reward
 
     def render(self) -> np.ndarray | None:
         """Render the base env (``rgb_array``: an (400, 600, 3) uint8 frame)."""
@@ -117,6 +146,9 @@ class LunarLanderPOMDP(_LunarLanderTask):
     ## Arguments
     - ``blind_band`` ((float, float), (0.5, 0.75)): band limits as fractions of H.
     - ``blind_fill`` ("zeros" | "hold"): what the partial view shows inside the band.
+    - ``y_scale`` ("v3" | "original"): ``original`` reports y divided by W/2, as the original
+      code (on gym's LunarLander-v2 of early 2018) did: y and the band limits are 2/3 of ours and
+      the reward's shaping term uses that y (a terminal ±100 stays as it is).
     - ``render_mode`` (None | "human" | "rgb_array"): ``rgb_array`` frames show the band as a
       translucent grey row (``human`` shows the base window without it).
     - Any other keyword (``gravity``, ``enable_wind``, ..., ``continuous``) goes to
@@ -131,8 +163,11 @@ class LunarLanderPOMDP(_LunarLanderTask):
         render_mode: str | None = None,
         blind_band: tuple[float, float] = (0.5, 0.75),
         blind_fill: str = "zeros",
+        y_scale: str = "v3",
         **kwargs: Any,
     ):
+        if y_scale not in ("v3", "original"):
+            raise ValueError(f"y_scale must be 'v3' or 'original', got {y_scale!r}")
         try:
             low_frac, high_frac = (float(v) for v in blind_band)
         except (TypeError, ValueError):
@@ -146,8 +181,11 @@ class LunarLanderPOMDP(_LunarLanderTask):
         super().__init__(render_mode=render_mode, **kwargs)
         self.blind_band = (low_frac, high_frac)
         self.blind_fill = blind_fill
-        #: observation-y limits of the band (open interval).
-        self.blind_y_range = (band_to_obs_y(low_frac), band_to_obs_y(high_frac))
+        self.y_scale = y_scale
+        factor = ORIGINAL_Y_FACTOR if y_scale == "original" else 1.0
+        #: observation-y limits of the band (open interval), in the observation's scale.
+        self.blind_y_range = (factor * band_to_obs_y(low_frac), factor * band_to_obs_y(high_frac))
+        self._shaping_pair: tuple[float, float] | None = None  # (v3, original) of the last state
         base_space = self.base.observation_space
         self.observation_space = spaces.Box(
             np.append(base_space.low, -1.0).astype(np.float32),
@@ -181,7 +219,21 @@ class LunarLanderPOMDP(_LunarLanderTask):
         """Reset the base env; return the partial view, with the full view in ``info``."""
         obs = self._base_reset(seed, options)
         self._held = None
+        self._shaping_pair = None
+        obs, _ = self._rescale(obs, 0.0, False)
         return self._views(obs)
+
+    def _rescale(self, obs: np.ndarray, reward: float, terminated: bool) -> tuple[np.ndarray, float]:
+        if self.y_scale == "v3":
+            return obs, reward
+        scaled = obs.copy()
+        scaled[1] = obs[1] * np.float32(ORIGINAL_Y_FACTOR)
+        pair = (_shaping(obs), _shaping(scaled))
+        if self._shaping_pair is not None and not terminated:
+            # the base paid shaping_v3 - previous; the original pays the same in its own y
+            reward += (pair[1] - self._shaping_pair[1]) - (pair[0] - self._shaping_pair[0])
+        self._shaping_pair = pair
+        return scaled, reward
 
     def render(self) -> np.ndarray | None:
         """Base frame with the blind band drawn as a translucent grey row (``rgb_array``)."""

@@ -48,6 +48,9 @@ class TrainConfig:
     """Put the full/partial flag in every frame; ``None``: task default."""
     include_prev_action: bool | None = None
     """Put the previous action in every frame; ``None``: task default."""
+    clear_history_on_reset: bool = True
+    """Zero the frames at every reset; ``False`` keeps the previous episode's frames behind the
+    new episode's first one (the original LunarLander-POMDP code)."""
     schedule: str = "linear"
     """Shape of ``p_full`` for the guided regime: ``linear``, ``exponential`` or ``cosine``."""
     schedule_end: float = 0.5
@@ -137,6 +140,10 @@ class TrainConfig:
             )
         if not 0 <= self.report_gamma <= 1:
             raise ValueError(f"report_gamma must lie in [0, 1], got {self.report_gamma}")
+        if not isinstance(self.clear_history_on_reset, bool):
+            raise ValueError(
+                f"clear_history_on_reset must be true or false, got {self.clear_history_on_reset!r}"
+            )
         for name in ("algo_kwargs", "env_kwargs"):
             if not isinstance(getattr(self, name), dict):
                 raise ValueError(f"{name} must be a mapping, got {getattr(self, name)!r}")

@@ -69,6 +69,7 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
         length=pick(config.history_length, defaults.history_length),
         include_flag=pick(config.include_flag, defaults.include_flag),
         include_prev_action=pick(config.include_prev_action, defaults.include_prev_action),
+        clear_on_reset=config.clear_history_on_reset,
     )
 
 

@@ -52,6 +52,9 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         record_transitions: add ``info["grl_transition"]`` with both renderings of the
             observation the action was taken on and of the next observation, and the mode of the
             transition (what :class:`guided_rl.guidance.buffer.GuidedReplayBuffer` stores).
+        clear_on_reset: zero the frames at every reset (default). ``False`` keeps the previous
+            episode's last frames behind the first one of the next episode (its previous action
+            is then 0), as the original LunarLander-POMDP code did (docs/results.md, ablations).
 
     Step info keys:
         ``full_obs`` / ``partial_obs``: both renderings of the returned observation's history;
@@ -70,6 +73,7 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         mode: Mode = "partial",
         p_full: float = 1.0,
         record_transitions: bool = False,
+        clear_on_reset: bool = True,
     ):
         gym.utils.RecordConstructorArgs.__init__(
             self,
@@ -80,6 +84,7 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
             mode=mode,
             p_full=p_full,
             record_transitions=record_transitions,
+            clear_on_reset=clear_on_reset,
         )
         gym.Wrapper.__init__(self, env)
         if not isinstance(length, (int, np.integer)) or length < 1:
@@ -93,6 +98,7 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.include_flag = bool(include_flag)
         self.include_prev_action = bool(include_prev_action)
         self.record_transitions = bool(record_transitions)
+        self.clear_on_reset = bool(clear_on_reset)
         view_size = view_space.shape[0]
 
         if action_position is None:
@@ -249,7 +255,8 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if seed is not None:
             # Own generator for the mode draws: the base env's randomness stays untouched.
             self._mode_rng = np.random.default_rng(seed)
-        self._stack.fill(0.0)
+        if self.clear_on_reset:
+            self._stack.fill(0.0)
         full_view = info.get("full_obs")
         self._has_full = full_view is not None
         self._push(view, full_view, None)
