@@ -444,7 +444,7 @@ def build_report(
         ValueError: a path does not exist, no run folder is found, or a run's file cannot be
             read (the message names the file).
     """
-    runset = load_runs(list(paths))
+    runset = load_runs(list(paths), skip_broken=True)
     if summary is not None:
         from guided_rl.analysis.summary import parse_variants
 
@@ -486,6 +486,9 @@ def build_report(
         lines += _task_section(task, table, runs, figures, out)
     lines += _aggregate_section(aggregate)
     lines += _runs_section(runs, listed)
+    if runset.excluded:
+        lines += ["", "## Excluded runs", "", "Left out of every table, figure and statistic:", ""]
+        lines += [f"- `{path}`: {reason}" for path, reason in runset.excluded]
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     if summary is not None:

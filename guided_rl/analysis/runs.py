@@ -276,6 +276,8 @@ class RunSet:
     runs: pd.DataFrame
     episodes: pd.DataFrame
     progress: pd.DataFrame
+    excluded: tuple[tuple[str, str], ...] = ()
+    """``(path, reason)`` of the run folders left out because they could not be trusted."""
 
 
 def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFrame]:
@@ -302,6 +304,8 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     final_eval = _final_evaluation(folder / "eval.csv", metric)
 
     values = episodes[metric].to_numpy(dtype=float)
+    if finished:
+        _check_summary(folder, summary, metric, values)
     episodes["curve"] = last_n_series(values)
     episodes.insert(0, "run", index)
     progress.insert(0, "run", index)
@@ -334,6 +338,23 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     return row, episodes, progress
 
 
+def _check_summary(folder: Path, summary: dict, metric: str, values: np.ndarray) -> None:
+    """A finished run's ``episodes.csv`` must agree with its ``summary.json`` (a truncated or
+    edited log would otherwise be reported as the run's result)."""
+    key = "last40_discounted_return" if metric == "discounted_return" else "last40_return"
+    n_logged, n_summary = len(values), summary.get("episodes")
+    mine = float(np.mean(values[-LAST_N:])) if len(values) else float("nan")
+    theirs = summary.get(key)
+    if n_summary is not None and n_logged != n_summary:
+        raise ValueError(
+            f"{folder}: episodes.csv has {n_logged} episodes, summary.json {n_summary}"
+        )
+    if theirs is not None and not np.isclose(mine, float(theirs), rtol=1e-6, atol=1e-9):
+        raise ValueError(
+            f"{folder}: the last-40 of episodes.csv ({mine:.6g}) is not summary.json's ({theirs:.6g})"
+        )
+
+
 def _final_evaluation(path: Path, metric: str) -> dict[str, float]:
     """The last periodic evaluation in ``eval.csv`` (NaN where the run has none yet)."""
     result = {"eval_step": np.nan, "eval_deterministic": np.nan, "eval_stochastic": np.nan}
@@ -358,18 +379,29 @@ def run_variant(config: dict) -> str:
     return ""
 
 
-def load_runs(paths: list[str | Path] | str | Path) -> RunSet:
+def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -> RunSet:
     """Find every run folder under ``paths`` (see :func:`find_runs`) and load it.
 
     Raises ``ValueError`` naming the file when a ``config.json``, ``episodes.csv``,
-    ``progress.csv`` or ``summary.json`` cannot be read, and when no run is found.
+    ``progress.csv`` or ``summary.json`` cannot be read, when a finished run's ``episodes.csv``
+    disagrees with its ``summary.json``, and when no run is found. With ``skip_broken`` such
+    runs are left out and listed in :attr:`RunSet.excluded` instead (an error only when no run
+    is left).
     """
-    rows, episodes, progress = [], [], []
-    for index, folder in enumerate(find_runs(paths)):
-        row, ep, pr = _load_run(folder, index)
+    rows, episodes, progress, excluded = [], [], [], []
+    for folder in find_runs(paths):
+        try:
+            row, ep, pr = _load_run(folder, len(rows))
+        except ValueError as err:
+            if not skip_broken:
+                raise
+            excluded.append((str(folder), str(err)))
+            continue
         rows.append(row)
         episodes.append(ep)
         progress.append(pr)
+    if not rows:
+        raise ValueError("no run could be read: " + "; ".join(reason for _, reason in excluded))
     frame = pd.DataFrame(rows)
     # One table cell must not average different variants (e.g. faithful and safe COPOS).
     for key, group in frame.groupby(["task", "algorithm", "observability"]):
@@ -382,4 +414,5 @@ def load_runs(paths: list[str | Path] | str | Path) -> RunSet:
         runs=frame,
         episodes=pd.concat(episodes, ignore_index=True),
         progress=pd.concat(progress, ignore_index=True),
+        excluded=tuple(excluded),
     )

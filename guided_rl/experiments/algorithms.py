@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -154,6 +155,54 @@ def constructor_keywords(cls) -> set[str]:
     return names
 
 
+_POSITIVE_INTS = (
+    "n_steps", "batch_size", "n_epochs", "buffer_size", "cg_max_steps", "n_critic_updates",
+    "line_search_max_iter", "gradient_steps", "target_update_interval", "eta_search_iters",
+    "fisher_subsample", "n_eta_rounds",
+)
+_NON_NEGATIVE_INTS = ("learning_starts",)
+# name -> (low, high, low included, high included)
+_NUMBER_RANGES = {
+    "gamma": (0.0, 1.0, False, True),
+    "gae_lambda": (0.0, 1.0, True, True),
+    "tau": (0.0, 1.0, False, True),
+    "learning_rate": (0.0, math.inf, False, False),
+    "target_kl": (0.0, math.inf, False, False),
+    "cg_damping": (0.0, math.inf, True, False),
+    "line_search_shrinking_factor": (0.0, 1.0, False, False),
+    "clip_range": (0.0, math.inf, False, False),
+    "vf_coef": (0.0, math.inf, True, False),
+    "max_grad_norm": (0.0, math.inf, False, False),
+    "safe_kl_factor": (0.0, math.inf, False, False),
+    "kl_tolerance": (0.0, math.inf, False, False),
+}
+
+
+def check_hyperparameters(algo: str, kwargs: dict[str, Any]) -> None:
+    """Types and ranges of the hyperparameters grl knows (a ``ValueError`` naming the first bad
+    one); callables (schedules) and the algorithms' own string options pass through."""
+    for name, value in kwargs.items():
+        if name in _POSITIVE_INTS + _NON_NEGATIVE_INTS:
+            if value is None and name == "n_eta_rounds":
+                continue
+            least = 1 if name in _POSITIVE_INTS else 0
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                kind = "a positive integer" if least else "an integer >= 0"
+                raise ValueError(f"{algo}: {name} must be {kind}, got {value!r}")
+        elif name in _NUMBER_RANGES and not callable(value):
+            low, high, low_in, high_in = _NUMBER_RANGES[name]
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            inside = (
+                number
+                and math.isfinite(value)
+                and (value >= low if low_in else value > low)
+                and (value <= high if high_in else value < high)
+            )
+            if not inside:
+                interval = f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
+                raise ValueError(f"{algo}: {name} must be a number in {interval}, got {value!r}")
+
+
 def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dict[str, Any]):
     """The algorithm class and its keywords: thesis defaults updated by ``overrides``."""
     spec = ALGORITHMS[algo]
@@ -171,4 +220,5 @@ def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: d
             raise ValueError(f"{algo} has no parameter {key!r}{hint}")
     kwargs = spec.defaults(task, discrete)
     kwargs.update(overrides)
+    check_hyperparameters(algo, kwargs)
     return cls, kwargs

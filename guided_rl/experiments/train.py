@@ -43,6 +43,7 @@ from guided_rl.experiments.tasks import make_task, task_defaults
 from guided_rl.guidance.buffer import GuidedReplayBuffer
 from guided_rl.guidance.callback import GuidanceCallback
 from guided_rl.guidance.schedules import make_schedule
+from guided_rl.wrappers.finite import FiniteCheck
 from guided_rl.wrappers.history import HistoryObservation
 
 
@@ -75,7 +76,9 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
 
 def make_env(config: TrainConfig, mode: str, record_transitions: bool = False) -> gym.Env:
     """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time)."""
-    env = ReplayableEnv(make_task(config.task, config.env_kwargs))
+    # FiniteCheck inside ReplayableEnv: a resumed episode is replayed through it, so its step
+    # count stays right.
+    env = ReplayableEnv(FiniteCheck(make_task(config.task, config.env_kwargs), config.task))
     env = HistoryObservation(
         env, mode=mode, record_transitions=record_transitions, **history_options(config)
     )
@@ -247,6 +250,34 @@ def _check_same_config(config: TrainConfig, out: Path) -> None:
         )
 
 
+def _check_out(out: Path) -> None:
+    """``out`` must be a folder we can write, or a path where one can be made."""
+    for parent in (out, *out.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {out}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ValueError(f"--out {out}: cannot write in {parent}")
+            return
+
+
+def _check_checkpoint_identity(checkpoint: dict, config: TrainConfig, out: Path) -> None:
+    """A checkpoint resumes only the run that wrote it (same config, seed included)."""
+    saved = checkpoint.get("config")
+    try:
+        theirs = TrainConfig.from_dict(saved) if isinstance(saved, dict) else None
+    except (TypeError, ValueError):
+        theirs = None
+    diff = None if theirs is None else config.differences(theirs)
+    if theirs is None or diff:
+        what = "no config" if theirs is None else ", ".join(
+            f"{k}={getattr(theirs, k)!r}" for k in diff
+        )
+        raise ValueError(
+            f"{out / CHECKPOINT_NAME} belongs to another run ({what}); it was not used"
+        )
+
+
 def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -> dict[str, Any]:
     """Train one run into the folder ``out`` and return its summary.
 
@@ -264,6 +295,8 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
         _check_same_config(config, out)
     if state == "finished":
         return json.loads((out / "summary.json").read_text())
+    _check_out(out)
+    check_runnable(config)  # bad input is an error before anything is written
     # One writer per folder, for the whole run; a second process gets a one-line error.
     with RunLock(out):
         return _train_locked(config, out, argv)
@@ -275,11 +308,27 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
         _check_same_config(config, out)
     if state == "finished":
         return json.loads((out / "summary.json").read_text())
+    if state == "started" and (out / "model.zip").exists():
+        # model.zip is written only after the last step: these are a finished run's files.
+        raise ValueError(
+            f"{out} holds a finished run's model.zip and logs but no summary.json; restore "
+            "summary.json, or delete the folder to train again (nothing was changed)"
+        )
     checkpoint = read_checkpoint(out / CHECKPOINT_NAME) if state == "resumable" else None
+    if checkpoint is not None:
+        _check_checkpoint_identity(checkpoint, config, out)
     torch.set_num_threads(config.threads)
     set_random_seed(config.seed)
 
     venv, model, guidance, p_full, kwargs = build(config)
+    batch = getattr(model, "n_steps", 0) * config.n_envs
+    if ALGORITHMS[config.algo].on_policy and config.steps % batch and checkpoint is None:
+        iterations = config.total_iterations(model.n_steps)
+        print(
+            f"grl train: note: --steps {config.steps} is not a multiple of the batch of {batch} "
+            f"steps; the run trains {iterations} iteration(s), {iterations * batch} steps",
+            file=sys.stderr,
+        )
     if checkpoint is None:
         for name in RUN_FILES:  # a run killed before its first checkpoint starts afresh
             path = out / name
