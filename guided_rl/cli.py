@@ -219,6 +219,10 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     for name in (*RUN_OPTIONS, "truncation", "clear_history_on_reset"):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
+    if args.seeds is not None and args.seeds < 1:
+        raise ValueError(f"--seeds must be a positive integer, got {args.seeds}")
+    if args.seed_start < 0:
+        raise ValueError(f"--seed-start must be >= 0, got {args.seed_start}")
     if args.preset:
         if args.steps is not None:
             raise ValueError("use --steps-scale with --preset (budgets come from the preset)")
@@ -234,6 +238,8 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     else:
         if not (args.tasks and args.algos and args.steps):
             raise ValueError("without --preset, give --task, --algo and --steps")
+        if args.steps_scale != 1.0:
+            raise ValueError("--steps-scale scales a preset's budgets; without --preset use --steps")
         configs = [
             TrainConfig(task=t, algo=a, regime=r, steps=args.steps, seed=s, **overrides)
             for t in args.tasks
@@ -396,6 +402,10 @@ def main(argv: list[str] | None = None) -> int:
     except SweepStopped as stop:
         print(f"grl {args.command}: {stop}", file=sys.stderr)
         return 128 + stop.signum
+    except KeyboardInterrupt:
+        hint = "; rerun the same command to resume" if args.command == "train" else ""
+        print(f"grl {args.command}: interrupted{hint}", file=sys.stderr)
+        return 130
     except ValueError as err:
         print(f"grl {args.command}: error: {err}", file=sys.stderr)
         return 2

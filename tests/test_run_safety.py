@@ -126,3 +126,38 @@ def test_a_nan_observation_names_task_step_and_field(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()[-1]
     assert err == ("grl train: error: task grl-test/NaNAfterThree-v0 returned a non-finite "
                    "observation at step 3 of the episode (dims [1])")
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--seeds", "0"], "--seeds must be a positive integer, got 0"),
+        (["--seeds", "-3"], "--seeds must be a positive integer, got -3"),
+        (["--steps-scale", "-1"], "--steps-scale scales a preset's budgets"),
+    ],
+)
+def test_bad_sweep_grids_are_errors(tmp_path, capsys, extra, message):
+    argv = ["sweep", "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "512",
+            *extra, "--out", str(tmp_path / "sweep")]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "sweep").exists()
+
+
+def test_a_failed_checkpoint_write_leaves_no_temporary_file(tmp_path, monkeypatch):
+    import errno
+    import os
+
+    from guided_rl.experiments import checkpoint
+
+    path = tmp_path / CHECKPOINT_NAME
+    path.write_bytes(b"previous")
+
+    def full_disk(src, dst):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "replace", full_disk)
+    with pytest.raises(ValueError, match="cannot write checkpoint .*No space left on device"):
+        checkpoint.write_checkpoint(path, {"a": 1})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [CHECKPOINT_NAME]
+    assert path.read_bytes() == b"previous"

@@ -200,11 +200,15 @@ def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     body = pickle.dumps(payload, protocol=pickle.HIGHEST_PROTOCOL)
     digest = hashlib.sha256(body).hexdigest().encode()
     tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")  # unique to its writer
-    with open(tmp, "wb") as f:
-        f.write(MAGIC + digest + b"\n" + body)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(MAGIC + digest + b"\n" + body)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)  # the previous checkpoint, if any, is untouched
+        raise ValueError(f"cannot write checkpoint {path}: {err.strerror or err}") from None
 
 
 def read_checkpoint(path: Path) -> dict[str, Any]:
