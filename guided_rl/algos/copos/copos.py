@@ -122,7 +122,8 @@ class COPOS(TRPO):
     :param gae_lambda: GAE λ (0.98)
     :param mode: ``"faithful"`` (default) reproduces the original implementation, quirks included;
         ``"safe"`` adds explicit dual constraints, a dual success check with a natural-gradient
-        fallback, an η floor for the non-linear update and a final KL check with revert (§11)
+        fallback, an η floor for the non-linear update, a final KL check and, instead of a revert, a
+        backtracking natural-gradient step (docs/copos.md, "Safe mode never freezes")
     :param eta_search_iters: Trials of the η search (10)
     :param eta_ratio: Initial (lo, hi) ratio bracket of the η search ((0.1, 10))
     :param n_eta_rounds: Rounds of (η search, ω re-solve); default 1 (Discrete) or 2 (Box)
