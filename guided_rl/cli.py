@@ -38,6 +38,17 @@ RUN_OPTIONS = {
 def _add_run_options(p: argparse.ArgumentParser) -> None:
     for name, text in RUN_OPTIONS.items():
         p.add_argument("--" + name.replace("_", "-"), type=int, dest=name, help=text)
+    p.add_argument(
+        "--truncation",
+        help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
+    )
+    p.add_argument(
+        "--history-across-episodes",
+        action="store_const",
+        const=False,
+        dest="clear_history_on_reset",
+        help="keep the previous episode's frames at a reset (the original LunarLander-POMDP)",
+    )
 
 
 def _add_train(sub) -> None:
@@ -61,17 +72,6 @@ def _add_train(sub) -> None:
     )
     p.add_argument(
         "--replay-mixing", dest="replay_mixing", help="guided SAC: step (thesis, default) or sample"
-    )
-    p.add_argument(
-        "--truncation",
-        help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
-    )
-    p.add_argument(
-        "--history-across-episodes",
-        action="store_const",
-        const=False,
-        dest="clear_history_on_reset",
-        help="keep the previous episode's frames at a reset (the original LunarLander-POMDP)",
     )
     p.add_argument(
         "--history-length",
@@ -189,17 +189,6 @@ def _add_sweep(sub) -> None:
         help="pass an option to every run's task, e.g. --env-set blind_fill=hold",
     )
     _add_run_options(p)
-    p.add_argument(
-        "--truncation",
-        help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
-    )
-    p.add_argument(
-        "--history-across-episodes",
-        action="store_const",
-        const=False,
-        dest="clear_history_on_reset",
-        help="keep the previous episode's frames at a reset (the original LunarLander-POMDP)",
-    )
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
