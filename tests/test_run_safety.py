@@ -161,3 +161,14 @@ def test_a_failed_checkpoint_write_leaves_no_temporary_file(tmp_path, monkeypatc
         checkpoint.write_checkpoint(path, {"a": 1})
     assert sorted(p.name for p in tmp_path.iterdir()) == [CHECKPOINT_NAME]
     assert path.read_bytes() == b"previous"
+
+
+def test_a_crashed_start_leaves_the_folder_reusable(tmp_path, capsys):
+    out = tmp_path / "run"
+    crash = ["train", "--task", "grl-test/NaNAfterThree-v0", "--algo", "trpo", "--regime",
+             "partial", "--steps", "256", "--set", "n_steps=128", "--out", str(out)]
+    assert main(crash) == 2
+    assert (out / "config.json").exists() and not (out / CHECKPOINT_NAME).exists()
+    capsys.readouterr()
+    assert main(["train", *ARGS, "--steps", "256", "--out", str(out)]) == 0  # corrected command
+    assert json.loads((out / "config.json").read_text())["task"] == "guided_rl/RockSample-4-4-v0"

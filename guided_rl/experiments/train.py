@@ -291,7 +291,9 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
     """
     out = Path(out)
     state = run_state(out)
-    if state != "new":
+    if state in ("resumable", "finished"):
+        # A "started" run (killed or crashed before its first checkpoint) holds nothing to
+        # resume and is started afresh, so a corrected command may reuse its folder.
         _check_same_config(config, out)
     if state == "finished":
         return json.loads((out / "summary.json").read_text())
@@ -304,7 +306,7 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
 
 def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dict[str, Any]:
     state = run_state(out)  # again: another writer may have finished it before we got the lock
-    if state != "new":
+    if state in ("resumable", "finished"):
         _check_same_config(config, out)
     if state == "finished":
         return json.loads((out / "summary.json").read_text())
