@@ -23,8 +23,9 @@ class FiniteCheck(gym.Wrapper):
         self._step = 0
 
     def _check(self, field: str, value: Any) -> None:
-        array = np.asarray(value, dtype=np.float64)
-        if not np.isfinite(array).all():
+        # Hot path (every step): no copy, and the dims are looked up only on failure.
+        if not np.isfinite(value).all():
+            array = np.asarray(value, dtype=np.float64)
             bad = np.flatnonzero(~np.isfinite(array.ravel()))[:5].tolist()
             where = "reset" if self._step == 0 else f"step {self._step} of the episode"
             dims = f" (dims {bad})" if array.ndim else ""
