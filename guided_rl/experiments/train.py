@@ -23,7 +23,7 @@ from gymnasium import spaces
 from stable_baselines3.common.logger import configure as configure_logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnvWrapper
+from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_kwargs, baseline_style
 from guided_rl.experiments.checkpoint import (
@@ -45,6 +45,7 @@ from guided_rl.guidance.callback import GuidanceCallback
 from guided_rl.guidance.schedules import make_schedule
 from guided_rl.wrappers.finite import FiniteCheck
 from guided_rl.wrappers.history import HistoryObservation
+from guided_rl.wrappers.vector import SharedInfoVecEnv
 
 
 class TruncationAsTermination(VecEnvWrapper):
@@ -136,7 +137,7 @@ def build(config: TrainConfig):
     def factory():
         return make_env(config, env_mode, record_transitions=record)
 
-    venv = DummyVecEnv([factory] * config.n_envs)
+    venv = SharedInfoVecEnv([factory] * config.n_envs)
     if config.truncation == "terminal":
         venv = TruncationAsTermination(venv)
     venv.seed(config.seed)

@@ -160,11 +160,12 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # once. ``_histories`` holds views into it.
         self._stack = np.zeros((2, self.length, self.frame_size), np.float32)
         self._histories = {"partial": self._stack[0], "full": self._stack[1]}
-        pos = self.action_position
-        self._view_cols = np.r_[
-            np.arange(self._flag_size, self._flag_size + pos),
-            np.arange(self._flag_size + pos + self._action_size, self.frame_size),
-        ].astype(np.intp)
+        # The view goes in as two contiguous pieces, around the previous action (slices, not an
+        # index array: the write happens at every step).
+        self._view_split = pos
+        self._discrete_actions = isinstance(act_space, spaces.Discrete)
+        self._act_low = act_low if isinstance(act_space, spaces.Box) else None
+        self._act_high = act_high if isinstance(act_space, spaces.Box) else None
         self._has_full = False
         self._mode: str = "partial"
         self.set_mode(mode)
@@ -316,25 +317,31 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self.length > 1:
             stack[:, 1:] = stack[:, :-1]  # numpy buffers overlapping copies
         front = stack[:, 0]  # (2, frame): partial, full
-        front[0, self._view_cols] = np.asarray(view, np.float32).ravel()
+        head, tail = self._view_slices
+        split = self._view_split
+        view = np.asarray(view, np.float32).ravel()
+        front[0, head] = view[:split]
+        front[0, tail] = view[split:]
         full_present = self._has_full and full_view is not None
         if full_present:
-            front[1, self._view_cols] = np.asarray(full_view, np.float32).ravel()
+            full_view = np.asarray(full_view, np.float32).ravel()
+            front[1, head] = full_view[:split]
+            front[1, tail] = full_view[split:]
         else:
             front[1] = 0.0
         if self._action_size:
+            actions = front[:, self._action_slice]
             if action is None:
-                front[:, self._action_slice] = 0.0
-            elif isinstance(self.env.action_space, spaces.Discrete):
-                front[:, self._action_slice] = 0.0
-                front[:, self._action_slice.start + int(action)] = 1.0
+                actions[...] = 0.0
+            elif self._discrete_actions:
+                actions[...] = 0.0
+                actions[:, int(action)] = 1.0
             else:
-                space = self.env.action_space
-                front[:, self._action_slice] = np.clip(
-                    np.asarray(action, np.float32).ravel(), space.low.ravel(), space.high.ravel()
+                actions[...] = np.clip(
+                    np.asarray(action, np.float32).ravel(), self._act_low, self._act_high
                 )
             if not full_present:
-                front[1, self._action_slice] = 0.0
+                actions[1] = 0.0
         if self._flag_size:
             front[0, 0] = 0.0
             front[1, 0] = 1.0 if full_present else 0.0
