@@ -192,7 +192,17 @@ def _add_sweep(sub) -> None:
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
-    p.add_argument("--dry-run", action="store_true", help="list the runs and stop")
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the runs and their projected core-hours on this machine, then stop",
+    )
+    p.add_argument(
+        "--no-cost", action="store_true", dest="no_cost", help="with --dry-run: only list"
+    )
+    p.add_argument(
+        "--remeasure", action="store_true", help="with --dry-run: measure rates anew"
+    )
     p.add_argument("--out", required=True, help="folder of the sweep")
 
 
@@ -237,13 +247,39 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
             for s in range(args.seed_start, args.seed_start + (args.seeds or 1))
         ]
     if args.dry_run:
-        for run in plan(configs, Path(args.out)):
-            print(f"{run.name}  steps={run.config.steps}  -> {run.out}")
-        return 0
+        return _dry_run(plan(configs, Path(args.out)), args)
     status = run_sweep(
         configs, args.out, workers=args.workers, backend=args.backend, address=args.address
     )
     return 0 if all(s == "finished" for s in status.values()) else 1
+
+
+def _dry_run(runs, args: argparse.Namespace) -> int:
+    """List a sweep's runs and project its cost from rates measured on this machine."""
+    from guided_rl.experiments.cost import project, rate_key, steps_to_train
+
+    todo = [(run, steps_to_train(run.config, run.out)) for run in runs]
+    for run, steps in todo:
+        left = "" if steps == run.config.steps else f"  ({steps} to train)"
+        print(f"{run.name}  steps={run.config.steps}{left}  -> {run.out}")
+    if args.no_cost:
+        return 0
+    pending = [(run.config, steps) for run, steps in todo if steps > 0]
+    cost = project(pending, remeasure=args.remeasure, echo=lambda m: print(m, flush=True))
+    print(f"{len(runs)} runs, {len(pending)} to train")
+    for key, rate in cost.rates.items():
+        setting = json.loads(key)
+        count = sum(1 for config, _ in pending if rate_key(config) == key)
+        print(
+            f"  {setting['task']} {setting['algo']} {setting['regime']}: {rate:,.0f} steps/s"
+            f" on one core, {count} run(s)"
+        )
+    print(
+        f"projected cost: {cost.core_hours:.3g} core-hours, about "
+        f"{cost.wall_hours(args.workers):.3g} h with --workers {args.workers} on this machine "
+        f"({os.cpu_count()} cores; evaluations and checkpoints not counted)"
+    )
+    return 0
 
 
 def _presets(args: argparse.Namespace, argv: list[str]) -> int:
