@@ -25,7 +25,7 @@ def own_cache(tmp_path, monkeypatch):
 
 
 def _projected_hours(text: str) -> float:
-    line = next(l for l in text.splitlines() if l.startswith("projected cost:"))
+    line = next(row for row in text.splitlines() if row.startswith("projected cost:"))
     return float(line.split()[2])
 
 
