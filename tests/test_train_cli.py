@@ -171,3 +171,18 @@ def test_closed_pipe_is_not_a_traceback(tmp_path):
     stderr = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 141
     assert "Traceback" not in stderr, stderr
+
+
+@pytest.mark.parametrize(
+    "algo, task", [("trpo", "guided_rl/RockSample-4-4-v0"), ("sac", "grl-test/ToyBox-v0")]
+)
+def test_trained_policy_is_evaluated_at_the_last_step(tmp_path, algo, task):
+    # 384 steps (3 iterations of 128), evaluations every 256: at 256, then the final one.
+    extra = ["--eval-interval", "256", "--eval-episodes", "2"]
+    out = train(tmp_path, algo, task, algo, steps=384, extra=extra)
+    evals = pd.read_csv(out / "eval.csv")
+    steps = sorted(set(evals["step"]))
+    assert steps[-1] == json.loads((out / "summary.json").read_text())["steps"] == 384
+    assert len(steps) == 2 and 256 <= steps[0] < 384
+    for _, policies in evals.groupby("step")["policy"]:
+        assert sorted(policies) == ["deterministic", "stochastic"]

@@ -53,7 +53,8 @@ def evaluate(
 
 
 class PeriodicEvaluation(BaseCallback):
-    """Every ``interval`` steps (at an iteration boundary), evaluate deterministic and stochastic.
+    """Every ``interval`` steps (at an iteration boundary) and at the last step, evaluate the
+    deterministic and the stochastic policy.
 
     The evaluation leaves the training RNGs as it found them, so a run with evaluation trains
     exactly like one without, and a resumed run evaluates at the same points.
@@ -78,6 +79,7 @@ class PeriodicEvaluation(BaseCallback):
         self.next_eval = interval
         self._resume: dict | None = None
         self._env: gym.Env | None = None
+        self._last_step: int | None = None
 
     def get_state(self) -> dict:
         return {"next_eval": self.next_eval, "rows": {"eval.csv": self._log.rows}}
@@ -95,6 +97,9 @@ class PeriodicEvaluation(BaseCallback):
         if self.num_timesteps < self.next_eval:
             return
         self.next_eval += self.interval
+        self._evaluate()
+
+    def _evaluate(self) -> None:
         if self._env is None:
             self._env = self.make_env()
         saved = torch.get_rng_state(), np.random.get_state(), random.getstate()
@@ -110,6 +115,7 @@ class PeriodicEvaluation(BaseCallback):
             )
             self._log.write({"step": self.num_timesteps, "policy": policy, **result})
             self.logger.record(f"eval/{policy}_return", result["mean_return"])
+        self._last_step = self.num_timesteps
         torch.set_rng_state(saved[0])
         np.random.set_state(saved[1])
         random.setstate(saved[2])
@@ -118,6 +124,10 @@ class PeriodicEvaluation(BaseCallback):
         return True
 
     def _on_training_end(self) -> None:
+        # The trained policy is evaluated too (the periodic points come before iterations, so
+        # the last one would otherwise be an iteration short of the end).
+        if self._last_step != self.num_timesteps:
+            self._evaluate()
         self._log.close()
         if self._env is not None:
             self._env.close()
