@@ -6,6 +6,8 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 # Slow learning checks run in CI (CI=true) or when asked for with SLOW=1.
 SLOW   ?= $(if $(CI),1,0)
+# Test processes (pytest-xdist): one per core; JOBS=0 runs the suite in this process.
+JOBS   ?= auto
 
 .PHONY: demo test test-slow check clean
 
@@ -26,13 +28,13 @@ demo: $(VENV)/.installed
 
 # pytest exits 5 when it collected no test: that must fail, never pass silently.
 test: $(VENV)/.installed-dev
-	$(BIN)/python -m pytest -q; rc=$$?; \
+	$(BIN)/python -m pytest -q -n $(JOBS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	[ $$rc -eq 0 ] || exit $$rc
 	@if [ "$(SLOW)" = "1" ]; then $(MAKE) --no-print-directory test-slow; fi
 
 test-slow: $(VENV)/.installed-dev
-	$(BIN)/python -m pytest -q -m slow; rc=$$?; \
+	$(BIN)/python -m pytest -q -n $(JOBS) -m slow; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected" >&2; exit 1; fi; \
 	exit $$rc
 

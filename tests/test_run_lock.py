@@ -60,7 +60,7 @@ def test_second_train_on_a_busy_folder_is_refused(tmp_path):
     try:
         _wait_for(lambda: (out / "episodes.csv").exists(), first)
         second = subprocess.run([*TRAIN, "--steps", "400000", "--out", str(out)],
-                                capture_output=True, text=True, timeout=120)
+                                capture_output=True, text=True, timeout=300)
         assert second.returncode == 2
         lines = second.stderr.strip().splitlines()
         assert lines[-1] == f"grl train: error: {out} is in use by process {first.pid}; wait for it or stop it"
@@ -91,7 +91,7 @@ def test_sigterm_stops_the_sweep_and_its_runs(tmp_path):
     pids = [int((r / LOCK_NAME).read_text()) for r in runs]
     assert all(_alive(pid) for pid in pids)
     proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 128 + signal.SIGTERM
     assert err.strip().splitlines() == [
         "grl sweep: stopped by SIGTERM; 2 running run(s) stopped with it, each resumes from its "

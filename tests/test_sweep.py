@@ -97,12 +97,12 @@ def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
     assert pids, "the worker of the victim run was not found"
     for pid in pids:
         os.kill(int(pid), signal.SIGKILL)
-    output, _ = proc.communicate(timeout=120)
+    output, _ = proc.communicate(timeout=300)
     assert proc.returncode == 1, output
     assert "1 failed" in output
     assert not (victim / "summary.json").exists()
 
-    rerun = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=120)
+    rerun = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stdout
     assert "1 finished, 1 to do (1 to resume)" in rerun.stdout
     # nothing lost: the resumed run logged what an uninterrupted run logs
@@ -114,7 +114,7 @@ def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
     for name in ("episodes.csv", "progress.csv"):
         assert (victim / name).read_text() == (reference / name).read_text()
     # every run finished exactly once: a third sweep has nothing to do
-    third = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=120)
+    third = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=300)
     assert "2 finished, 0 to do" in third.stdout
 
 
@@ -153,7 +153,7 @@ def test_ray_backend_matches_local_backend(tmp_path):
         check=True,
         capture_output=True,
         env=env,
-        timeout=120,
+        timeout=300,
     )
     try:
         small = [*GRID[:-6], "--steps", "1500", "--set", "n_steps=250"]
@@ -173,7 +173,7 @@ def test_ray_backend_matches_local_backend(tmp_path):
             b = remote / "RockSample-4-4" / run / "seed0" / "episodes.csv"
             assert a.read_text() == b.read_text(), run
     finally:
-        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=120)
+        subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=300)
 
 
 def test_preset_copos_runs_in_safe_mode_unless_overridden():
