@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -23,13 +24,21 @@ class FiniteCheck(gym.Wrapper):
         self._step = 0
 
     def _check(self, field: str, value: Any) -> None:
-        # Hot path (every step): no copy, and the dims are looked up only on failure.
-        if not np.isfinite(value).all():
-            array = np.asarray(value, dtype=np.float64)
-            bad = np.flatnonzero(~np.isfinite(array.ravel()))[:5].tolist()
-            where = "reset" if self._step == 0 else f"step {self._step} of the episode"
-            dims = f" (dims {bad})" if array.ndim else ""
-            raise NonFiniteValue(f"task {self.name} returned a non-finite {field} at {where}{dims}")
+        # Hot path (every step): a finite sum proves every element finite (NaN and ±inf
+        # propagate), and costs a third of ``isfinite(...).all()``; only a non-finite sum (or an
+        # overflow of finite values) takes the exact look.
+        if isinstance(value, float):
+            if math.isfinite(value):
+                return
+        elif math.isfinite(np.sum(value)):
+            return
+        array = np.asarray(value, dtype=np.float64)
+        if np.isfinite(array).all():
+            return
+        bad = np.flatnonzero(~np.isfinite(array.ravel()))[:5].tolist()
+        where = "reset" if self._step == 0 else f"step {self._step} of the episode"
+        dims = f" (dims {bad})" if array.ndim else ""
+        raise NonFiniteValue(f"task {self.name} returned a non-finite {field} at {where}{dims}")
 
     def _check_views(self, obs: Any, info: dict[str, Any]) -> None:
         self._check("observation", obs)

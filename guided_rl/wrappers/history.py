@@ -337,8 +337,10 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 actions[...] = 0.0
                 actions[:, int(action)] = 1.0
             else:
-                actions[...] = np.clip(
-                    np.asarray(action, np.float32).ravel(), self._act_low, self._act_high
+                # minimum(maximum()) is np.clip without its dispatch cost (same values, NaN too)
+                actions[...] = np.minimum(
+                    np.maximum(np.asarray(action, np.float32).ravel(), self._act_low),
+                    self._act_high,
                 )
             if not full_present:
                 actions[1] = 0.0
