@@ -27,6 +27,7 @@ _LAZY = {
     "LinearSchedule": "guided_rl.guidance.schedules",
     "ExponentialSchedule": "guided_rl.guidance.schedules",
     "CosineSchedule": "guided_rl.guidance.schedules",
+    "load": "guided_rl.experiments.loading",
 }
 
 

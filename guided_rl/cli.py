@@ -1,4 +1,4 @@
-"""The ``grl`` command line: ``grl train``, ``grl tasks``, ``grl demo``."""
+"""The ``grl`` command line: train, sweep, report, eval, summary, tasks, presets, demo."""
 
 from __future__ import annotations
 
@@ -357,6 +357,41 @@ def _summary(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _add_eval(sub) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a trained run on its test view",
+        description="Play episodes of a run's trained policy (model.zip, or the last checkpoint "
+        "of a run still training), deterministic and stochastic, on the seeds of the run's own "
+        "evaluations; print mean ± standard error of the task's metric (the discounted return "
+        "for RockSample) and append the rows to RUN/grl_eval.csv.",
+    )
+    p.add_argument("run", help="run folder")
+    p.add_argument("--episodes", type=int, default=20, help="episodes per policy (default 20)")
+    p.add_argument(
+        "--view",
+        default="test",
+        choices=("test", "full", "partial"),
+        help="test (default: partial, flag 0; full for the full regime), or full for diagnosis",
+    )
+    p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
+
+
+def _eval(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.loading import EVAL_CSV, append_rows, evaluate_run, load
+
+    run = load(args.run)
+    rows = evaluate_run(run, episodes=args.episodes, view=args.view, seed=args.seed)
+    print(
+        f"grl eval: {run.path} at step {run.step} ({run.source}), {args.view} view, "
+        f"{args.episodes} episodes from seed {rows[0]['seed']}, metric {run.metric}"
+    )
+    for row in rows:
+        print(f"  {row['policy']:<13} {row['mean']:.3f} ± {row['stderr']:.3f}")
+    append_rows(run.path / EVAL_CSV, rows)
+    return 0
+
+
 def _tasks(args: argparse.Namespace, argv: list[str]) -> int:
     import guided_rl
 
@@ -380,6 +415,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_train(sub)
     _add_sweep(sub)
     _add_report(sub)
+    _add_eval(sub)
     summ = sub.add_parser(
         "summary",
         help="merge the cells of earlier reports' runs.csv into a summary.csv",
@@ -410,6 +446,7 @@ COMMANDS = {
     "train": _train,
     "sweep": _sweep,
     "report": _report,
+    "eval": _eval,
     "summary": _summary,
     "tasks": _tasks,
     "presets": _presets,

@@ -24,10 +24,11 @@ EVAL_FIELDS = (
 )
 
 
-def evaluate(
+def episode_results(
     model, env: gym.Env, episodes: int, deterministic: bool, seed: int, gamma: float = 0.95
-) -> dict[str, float]:
-    """Run ``episodes`` episodes of ``model`` on ``env`` (seeded ``seed``, ``seed + 1``, ...)."""
+) -> dict[str, list[float]]:
+    """Per-episode ``return``, ``discounted_return`` and ``length`` of ``model`` on ``env``
+    (episodes seeded ``seed``, ``seed + 1``, ...)."""
     returns, discounted, lengths = [], [], []
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
@@ -43,12 +44,35 @@ def evaluate(
         returns.append(ret)
         discounted.append(disc)
         lengths.append(length)
+    return {"return": returns, "discounted_return": discounted, "length": lengths}
+
+
+def evaluation_seed(run_seed: int) -> int:
+    """Seed of the first evaluation episode of a run: the same fixed episodes at every
+    evaluation, chosen by the run's seed only."""
+    return 10_000 + 1000 * run_seed
+
+
+def seed_policy_sampling(seed: int) -> None:
+    """Fix the generators a stochastic policy samples from, so an evaluation is reproducible
+    on its own (``grl eval`` replays the run's evaluations)."""
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+
+def evaluate(
+    model, env: gym.Env, episodes: int, deterministic: bool, seed: int, gamma: float = 0.95
+) -> dict[str, float]:
+    """Run ``episodes`` episodes of ``model`` on ``env`` (seeded ``seed``, ``seed + 1``, ...)."""
+    seed_policy_sampling(seed)
+    results = episode_results(model, env, episodes, deterministic, seed, gamma)
     return {
         "episodes": episodes,
-        "mean_return": float(np.mean(returns)),
-        "std_return": float(np.std(returns)),
-        "mean_discounted_return": float(np.mean(discounted)),
-        "mean_length": float(np.mean(lengths)),
+        "mean_return": float(np.mean(results["return"])),
+        "std_return": float(np.std(results["return"])),
+        "mean_discounted_return": float(np.mean(results["discounted_return"])),
+        "mean_length": float(np.mean(results["length"])),
     }
 
 
@@ -110,7 +134,7 @@ class PeriodicEvaluation(BaseCallback):
                 self._env,
                 self.episodes,
                 deterministic,
-                seed=10_000 + 1000 * self.seed,
+                seed=evaluation_seed(self.seed),
                 gamma=self.gamma,
             )
             self._log.write({"step": self.num_timesteps, "policy": policy, **result})

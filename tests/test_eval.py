@@ -1,0 +1,92 @@
+"""``grl eval`` and ``guided_rl.load``: a trained run comes back from its folder with its
+history wrapper, reproduces its own evaluations, and a run still training loads from its
+last checkpoint."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import guided_rl
+from guided_rl.cli import main
+from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
+
+ROCKSAMPLE = [
+    "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guided",
+    "--set", "n_steps=500", "--n-envs", "2", "--eval-episodes", "4",
+]
+
+
+def _train(out, steps=3000, *extra):
+    argv = ["train", *ROCKSAMPLE, "--steps", str(steps), "--eval-interval", "2000", *extra]
+    assert main([*argv, "--out", str(out)]) == 0
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("eval") / "run"
+    _train(out)
+    return out
+
+
+def test_eval_reproduces_the_final_evaluation(finished_run, capsys):
+    assert main(["eval", str(finished_run), "--episodes", "4"]) == 0
+    printed = capsys.readouterr().out
+    assert "at step 3000 (model.zip)" in printed and "metric discounted_return" in printed
+    logged = pd.read_csv(finished_run / "eval.csv")
+    final = logged[logged["step"] == 3000].set_index("policy")
+    with open(finished_run / "grl_eval.csv") as f:
+        rows = {row["policy"]: row for row in csv.DictReader(f)}
+    for policy in ("deterministic", "stochastic"):
+        assert float(rows[policy]["mean"]) == final.loc[policy, "mean_discounted_return"]
+        assert float(rows[policy]["mean_return"]) == final.loc[policy, "mean_return"]
+        assert f"{float(rows[policy]['mean']):.3f} ± " in printed
+
+
+def test_load_gives_the_model_and_its_test_env(finished_run):
+    run = guided_rl.load(finished_run)
+    assert run.step == 3000 and run.source == "model.zip"
+    env = run.make_env()
+    obs, _ = env.reset(seed=0)
+    frames = obs.reshape(5, -1)
+    assert (frames[:, 0] == 0).all(), "the test view carries flag 0"
+    action, _ = run.model.predict(obs, deterministic=True)
+    assert env.action_space.contains(int(action))
+    full, _ = run.make_env("full").reset(seed=0)
+    assert full.reshape(5, -1)[0, 0] == 1.0
+    with pytest.raises(ValueError, match="unknown view"):
+        run.make_env("sideways")
+
+
+def test_a_run_still_training_loads_from_its_last_checkpoint(tmp_path):
+    out = tmp_path / "running"
+    argv = [sys.executable, "-m", "guided_rl.cli", "train", *ROCKSAMPLE, "--steps", "500000",
+            "--checkpoint-interval", "2000", "--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 300
+        while not (out / CHECKPOINT_NAME).exists():
+            assert proc.poll() is None and time.time() < deadline, "no checkpoint was written"
+            time.sleep(0.5)
+        run = guided_rl.load(out)  # read while the run goes on
+        assert run.source == CHECKPOINT_NAME and run.step >= 2000 and run.step % 1000 == 0
+        rows = guided_rl.experiments.loading.evaluate_run(run, episodes=2)
+        assert [r["policy"] for r in rows] == ["deterministic", "stochastic"]
+        assert np.isfinite([r["mean"] for r in rows]).all()
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+def test_bad_run_folder_and_episodes_are_one_line_errors(tmp_path, finished_run, capsys):
+    assert main(["eval", str(tmp_path)]) == 2
+    assert "is not a run folder (no config.json)" in capsys.readouterr().err
+    assert main(["eval", str(finished_run), "--episodes", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "--episodes must be a positive integer" in err and err.count("\n") == 1
