@@ -43,6 +43,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
     )
     p.add_argument(
+        "--tensorboard",
+        action="store_const",
+        const=True,
+        help="also write SB3's and grl's scalars as TensorBoard events into RUN/tensorboard/",
+    )
+    p.add_argument(
         "--history-across-episodes",
         action="store_const",
         const=False,
@@ -121,6 +127,7 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "truncation",
         "history_length",
         "clear_history_on_reset",
+        "tensorboard",
         *RUN_OPTIONS,
     ):
         value = getattr(args, name)
@@ -215,7 +222,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
     if args.env_kwargs:
         overrides["env_kwargs"] = _parse_assignments(args.env_kwargs, "--env-set")
-    for name in (*RUN_OPTIONS, "truncation", "clear_history_on_reset"):
+    for name in (*RUN_OPTIONS, "truncation", "clear_history_on_reset", "tensorboard"):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     if args.seeds is not None and args.seeds < 1:

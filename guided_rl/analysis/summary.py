@@ -32,6 +32,7 @@ _KEY = ["task", "observability", "algorithm", "variant"]
 # Fields of a run config that change how a run is logged or saved, not what it learns.
 _BOOKKEEPING = (
     "progress_bar",
+    "tensorboard",
     "progress_interval",
     "checkpoint_interval",
     "eval_interval",

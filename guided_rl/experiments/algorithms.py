@@ -178,6 +178,18 @@ _NUMBER_RANGES = {
 }
 
 
+#: constructor keywords grl sets itself: accepted by the class, but a ``--set`` of one would be
+#: ignored or clash, so it is an error that says what to use instead
+OWNED_BY_GRL = {
+    "tensorboard_log": "use --tensorboard (events go to RUN/tensorboard/)",
+    "seed": "use --seed",
+    "device": "grl trains on the CPU (the config field threads sets torch's threads)",
+    "verbose": "the run's logs are its CSV files (and --tensorboard)",
+    "env": "use --task",
+    "policy": "the policy class follows from --algo",
+}
+
+
 def check_hyperparameters(algo: str, kwargs: dict[str, Any]) -> None:
     """Types and ranges of the hyperparameters grl knows (a ``ValueError`` naming the first bad
     one); callables (schedules) and the algorithms' own string options pass through."""
@@ -214,6 +226,8 @@ def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: d
         raise ValueError(f"{algo}: {err}") from None
     accepted = constructor_keywords(cls)
     for key in overrides:
+        if key in OWNED_BY_GRL:
+            raise ValueError(f"{algo}: {key} is set by grl, not by --set; {OWNED_BY_GRL[key]}")
         if key not in accepted:
             close = difflib.get_close_matches(key, sorted(accepted), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""

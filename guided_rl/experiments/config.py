@@ -78,6 +78,8 @@ class TrainConfig:
     """torch threads (1: one core per run, and reproducible)."""
     progress_bar: bool = False
     """Show a progress bar while training."""
+    tensorboard: bool = False
+    """Also write SB3's and grl's scalars as TensorBoard events into ``RUN/tensorboard/``."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -153,7 +155,7 @@ class TrainConfig:
         return dataclasses.asdict(self)
 
     # Fields that change how a run is shown or checkpointed, not what it computes.
-    PRESENTATION = ("progress_bar",)
+    PRESENTATION = ("progress_bar", "tensorboard")
 
     def differences(self, other: TrainConfig) -> list[str]:
         """Names of the fields (other than presentation ones) where ``other`` differs."""

@@ -182,17 +182,18 @@ class RunLogger(BaseCallback):
     def _write_progress(self, observations: np.ndarray, iteration: int, full_share: float) -> None:
         entropy = policy_entropy(self.model, observations) if len(observations) else float("nan")
         self.logger.record("rollout/policy_entropy", entropy)
-        self._progress.write(
-            {
-                "step": self.num_timesteps,
-                "iteration": iteration,
-                "p_full": self._p_full(),
-                "full_share": full_share,
-                "entropy": entropy,
-                "last40_return": last40(self.returns),
-                "last40_discounted_return": last40(self.discounted_returns),
-            }
-        )
+        row = {
+            "step": self.num_timesteps,
+            "iteration": iteration,
+            "p_full": self._p_full(),
+            "full_share": full_share,
+            "entropy": entropy,
+            "last40_return": last40(self.returns),
+            "last40_discounted_return": last40(self.discounted_returns),
+        }
+        self._progress.write(row)
+        for name in ("p_full", "full_share", "last40_return", "last40_discounted_return"):
+            self.logger.record(f"grl/{name}", row[name])  # SB3's CSV and TensorBoard
 
     def _on_training_end(self) -> None:
         self._episodes.close()

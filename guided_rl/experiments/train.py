@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import importlib.util
 import io
 import json
 import os
@@ -20,7 +21,7 @@ import numpy as np
 import pandas as pd
 import torch
 from gymnasium import spaces
-from stable_baselines3.common.logger import configure as configure_logger
+from stable_baselines3.common.logger import Logger, make_output_format
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnvWrapper
@@ -119,7 +120,12 @@ def _algorithm(config: TrainConfig, action_space: spaces.Space) -> tuple[type, d
 
 def check_runnable(config: TrainConfig) -> None:
     """Raise ``ValueError`` for what would stop ``config`` as soon as it starts: a task option
-    or hyperparameter that does not exist, SAC on discrete actions. Builds the task once."""
+    or hyperparameter that does not exist, SAC on discrete actions, TensorBoard asked for but
+    not installed. Builds the task once."""
+    if config.tensorboard and importlib.util.find_spec("tensorboard") is None:
+        raise ValueError(
+            "--tensorboard needs the tensorboard package: pip install 'guided-rl[tensorboard]'"
+        )
     env = make_task(config.task, config.env_kwargs)
     try:
         _algorithm(config, env.action_space)
@@ -166,6 +172,25 @@ def build(config: TrainConfig):
         constant = 1.0 if config.regime == "full" else 0.0
         p_full = lambda: constant  # noqa: E731
     return venv, model, guidance, p_full, kwargs
+
+
+def run_sb3_logger(out: Path, step: int, tensorboard: bool) -> Logger:
+    """SB3's logger of a run: its CSV under ``sb3/from-STEP/`` (one per start of the process),
+    and with ``tensorboard`` the same scalars as events in ``tensorboard/`` (one folder for the
+    whole run, so TensorBoard shows a resumed run as one curve)."""
+    csv_dir = out / "sb3" / f"from-{step}"
+    csv_dir.mkdir(parents=True, exist_ok=True)
+    formats = [make_output_format("csv", str(csv_dir))]
+    if tensorboard:
+        events = make_output_format("tensorboard", str(out / "tensorboard"))
+        if step > 0:
+            # A resumed run: hide the events logged after its checkpoint before the kill.
+            from torch.utils.tensorboard import SummaryWriter
+
+            events.writer.close()
+            events.writer = SummaryWriter(log_dir=str(out / "tensorboard"), purge_step=step)
+        formats.append(events)
+    return Logger(str(csv_dir), formats)
 
 
 def system_info() -> dict[str, Any]:
@@ -216,6 +241,7 @@ def _version(distribution: str) -> str | None:
 
 RUN_FILES = (
     "sb3",
+    "tensorboard",
     "config.json",
     "episodes.csv",
     "progress.csv",
@@ -371,7 +397,7 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
         model = _resume(model, venv, checkpoint, out, logger, evaluation, checkpointer)
     # The algorithm's own metrics (train/kl, train/eta, ...): one CSV per start of the process,
     # so a resumed run keeps the log of the part before the kill.
-    model.set_logger(configure_logger(str(out / "sb3" / f"from-{model.num_timesteps}"), ["csv"]))
+    model.set_logger(run_sb3_logger(out, model.num_timesteps, config.tensorboard))
     callbacks = [evaluation, checkpointer, *([guidance] if guidance else []), logger]
     remaining = config.steps - model.num_timesteps
     start = time.perf_counter()
