@@ -43,6 +43,15 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
     )
     p.add_argument(
+        "--hide",
+        help="make a task of a fully observable env: hide these dims, e.g. 2-6 or 0,3,5-7",
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        help="make a task of a fully observable env: add N(0, NOISE^2) to its observation",
+    )
+    p.add_argument(
         "--tensorboard",
         action="store_const",
         const=True,
@@ -128,6 +137,8 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "history_length",
         "clear_history_on_reset",
         "tensorboard",
+        "hide",
+        "noise",
         *RUN_OPTIONS,
     ):
         value = getattr(args, name)
@@ -222,7 +233,9 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
     if args.env_kwargs:
         overrides["env_kwargs"] = _parse_assignments(args.env_kwargs, "--env-set")
-    for name in (*RUN_OPTIONS, "truncation", "clear_history_on_reset", "tensorboard"):
+    for name in (
+        *RUN_OPTIONS, "truncation", "clear_history_on_reset", "tensorboard", "hide", "noise"
+    ):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
     if args.seeds is not None and args.seeds < 1:

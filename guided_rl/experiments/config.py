@@ -66,6 +66,11 @@ class TrainConfig:
     """Overrides of the algorithm's defaults (e.g. ``{"n_steps": 512}``)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Options passed to ``gym.make(task, **env_kwargs)``."""
+    hide: str | None = None
+    """Make a task of a fully observable env: the partial view hides these dims (``"2-6"``,
+    ``"0,3,5-7"``; inclusive ranges), ``info["full_obs"]`` is the env's observation."""
+    noise: float | None = None
+    """Make a task of a fully observable env: the partial view adds N(0, noise²) to every dim."""
     progress_interval: int = 5000
     """Off-policy: environment steps between two rows of progress.csv."""
     checkpoint_interval: int = 50_000
@@ -113,6 +118,16 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if self.hide is not None and self.noise is not None:
+            raise ValueError("give --hide or --noise, not both (one partial view per task)")
+        if self.hide is not None:
+            from guided_rl.experiments.tasks import parse_hide
+
+            parse_hide(self.hide)
+        if self.noise is not None and not (
+            isinstance(self.noise, (int, float)) and math.isfinite(self.noise) and self.noise > 0
+        ):
+            raise ValueError(f"--noise must be a positive number, got {self.noise!r}")
         if not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
         if self.history_length is not None and (

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import importlib
 import inspect
 import re
 from dataclasses import dataclass
@@ -51,7 +52,11 @@ def task_defaults(task: str) -> TaskDefaults:
 
 
 def check_task_id(task: str) -> None:
-    """Raise ``ValueError`` naming ``task`` if Gymnasium does not know it."""
+    """Raise ``ValueError`` naming ``task`` if Gymnasium does not know it. ``module:Env-v0``
+    (Gymnasium's convention) imports ``module`` first, which registers the user's env."""
+    if isinstance(task, str) and ":" in task:
+        _check_module_task(task)
+        return
     if not isinstance(task, str) or task not in gym.registry:
         known = [t for t in gym.registry if t.startswith("guided_rl/")]
         # A grl short name ("Hopper-POMDP", as presets and sweeps accept) means our task.
@@ -60,8 +65,40 @@ def check_task_id(task: str) -> None:
         close = close or difflib.get_close_matches(str(task), list(gym.registry), n=1)
         hint = f" (did you mean {close[0]!r}?)" if close else ""
         raise ValueError(
-            f"unknown task {task!r}{hint}; guided_rl tasks: {', '.join(sorted(known))}"
+            f"unknown task {task!r}{hint}; guided_rl tasks: {', '.join(sorted(known))} "
+            "(a task of your own: --task your.module:YourEnv-v0)"
         )
+
+
+def _check_module_task(task: str) -> None:
+    module, _, env_id = task.partition(":")
+    if not module or not env_id:
+        raise ValueError(f"task {task!r}: expected module:EnvId, e.g. my_pkg.envs:MyEnv-v0")
+    try:
+        importlib.import_module(module)
+    except ImportError as err:
+        raise ValueError(f"task {task!r}: cannot import module {module!r} ({err})") from None
+    if env_id not in gym.registry:
+        close = difflib.get_close_matches(env_id, list(gym.registry), n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(
+            f"task {task!r}: module {module!r} was imported but registers no env {env_id!r}{hint}"
+        )
+
+
+def parse_hide(text: str) -> list[int | tuple[int, int]]:
+    """``--hide`` syntax: comma-separated dims and inclusive ranges, ``"2-6"``, ``"0,3,5-7"``."""
+    items: list[int | tuple[int, int]] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        start, dash, stop = part.partition("-")
+        try:
+            items.append((int(start), int(stop)) if dash else int(start))
+        except ValueError:
+            raise ValueError(
+                f"--hide {text!r}: {part!r} is not a dim or an inclusive range like 2-6"
+            ) from None
+    return items
 
 
 def _listed_options(task: str) -> list[str]:
@@ -82,12 +119,21 @@ def _listed_options(task: str) -> list[str]:
 _UNEXPECTED = re.compile(r"unexpected keyword argument '(\w+)'")
 
 
-def make_task(task: str, options: dict[str, Any]) -> gym.Env:
+def make_task(
+    task: str,
+    options: dict[str, Any],
+    hide: str | None = None,
+    noise: float | None = None,
+) -> gym.Env:
     """``gym.make(task, **options)``, where an option the task does not have is a
-    ``ValueError`` naming it (Gymnasium raises a ``TypeError`` from inside the constructor)."""
+    ``ValueError`` naming it (Gymnasium raises a ``TypeError`` from inside the constructor).
+
+    ``hide`` (``--hide 2-6``) or ``noise`` (``--noise 0.05``) turn a fully observable env into a
+    task on the spot: the partial view hides those dims (zeros) or adds N(0, noise²), and
+    ``info["full_obs"]`` holds the env's own observation."""
     check_task_id(task)
     try:
-        return gym.make(task, **options)
+        env = gym.make(task, **options)
     except TypeError as err:
         match = _UNEXPECTED.search(str(err))
         if match is None or match.group(1) not in options:
@@ -98,3 +144,29 @@ def make_task(task: str, options: dict[str, Any]) -> gym.Env:
         raise ValueError(
             f"task {task} has no option {key!r}{hint}; options it names: {', '.join(listed)}"
         ) from None
+    if hide is None and noise is None:
+        return env
+    from guided_rl.wrappers.partial import MaskedObservation, NoisyObservation, PartialObservation
+
+    if any(isinstance(layer, PartialObservation) for layer in _layers(env)) or task.startswith(
+        "guided_rl/"
+    ):
+        env.close()
+        raise ValueError(
+            f"--hide/--noise make a task of a fully observable env; {task} already has a "
+            "partial view (use its own options, see `grl tasks`)"
+        )
+    try:
+        if hide is not None:
+            return MaskedObservation(env, parse_hide(hide))
+        return NoisyObservation(env, sigma=noise)
+    except ValueError as err:
+        env.close()
+        flag = f"--hide {hide}" if hide is not None else f"--noise {noise}"
+        raise ValueError(f"{flag} on {task}: {err}") from None
+
+
+def _layers(env: gym.Env):
+    while isinstance(env, gym.Wrapper):
+        yield env
+        env = env.env

@@ -80,7 +80,8 @@ def make_env(config: TrainConfig, mode: str, record_transitions: bool = False) -
     """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time)."""
     # FiniteCheck inside ReplayableEnv: a resumed episode is replayed through it, so its step
     # count stays right.
-    env = ReplayableEnv(FiniteCheck(make_task(config.task, config.env_kwargs), config.task))
+    task = make_task(config.task, config.env_kwargs, config.hide, config.noise)
+    env = ReplayableEnv(FiniteCheck(task, config.task))
     env = HistoryObservation(
         env, mode=mode, record_transitions=record_transitions, **history_options(config)
     )
@@ -126,9 +127,17 @@ def check_runnable(config: TrainConfig) -> None:
         raise ValueError(
             "--tensorboard needs the tensorboard package: pip install 'guided-rl[tensorboard]'"
         )
-    env = make_task(config.task, config.env_kwargs)
+    env = make_task(config.task, config.env_kwargs, config.hide, config.noise)
     try:
         _algorithm(config, env.action_space)
+        if config.regime != "partial":
+            _, info = env.reset(seed=config.seed)
+            if "full_obs" not in info:
+                raise ValueError(
+                    f'the {config.regime} regime needs the full view, and {config.task} gives no '
+                    'info["full_obs"]: describe its partial view with --hide DIMS or --noise '
+                    "SIGMA, or train --regime partial"
+                )
     finally:
         env.close()
 
