@@ -412,6 +412,45 @@ def _eval(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _add_record(sub) -> None:
+    p = sub.add_parser(
+        "record",
+        help="render episodes of a trained run as a GIF or MP4",
+        description="Play episodes of a run's trained policy and write them as a GIF or MP4; "
+        "the frames show what the agent does not see (RockSample's rock qualities, "
+        "LunarLander's blind band).",
+    )
+    p.add_argument("run", help="run folder")
+    p.add_argument("--out", required=True, help="file to write: .gif or .mp4")
+    p.add_argument("--episodes", type=int, default=1, help="episodes (default 1)")
+    p.add_argument("--view", default="test", choices=("test", "full", "partial"))
+    p.add_argument("--stochastic", action="store_true", help="sample actions (default: mode)")
+    p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
+    p.add_argument("--max-steps", type=int, default=1000, dest="max_steps")
+    p.add_argument("--fps", type=float, help="frames per second (default: the task's)")
+
+
+def _record(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.loading import load
+    from guided_rl.experiments.record import check_output, record
+
+    check_output(Path(args.out))
+    run = load(args.run)
+    written = record(
+        run,
+        args.out,
+        fps=args.fps,
+        episodes=args.episodes,
+        view=args.view,
+        deterministic=not args.stochastic,
+        seed=args.seed,
+        max_steps=args.max_steps,
+    )
+    returns = ", ".join(f"{r:.1f}" for r in written["returns"])
+    print(f"grl record: {written['file']}: {written['frames']} frames, returns {returns}")
+    return 0
+
+
 def _tasks(args: argparse.Namespace, argv: list[str]) -> int:
     import guided_rl
 
@@ -436,6 +475,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     _add_report(sub)
     _add_eval(sub)
+    _add_record(sub)
     summ = sub.add_parser(
         "summary",
         help="merge the cells of earlier reports' runs.csv into a summary.csv",
@@ -467,6 +507,7 @@ COMMANDS = {
     "sweep": _sweep,
     "report": _report,
     "eval": _eval,
+    "record": _record,
     "summary": _summary,
     "tasks": _tasks,
     "presets": _presets,

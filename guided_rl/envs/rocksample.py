@@ -100,7 +100,10 @@ class RockSampleEnv(gym.Env):
     - ``distance`` ("euclidean" | "manhattan"): the sensor's distance. Euclidean follows the
       thesis text; "manhattan" reproduces the code the thesis ran.
     - ``layout_seed`` (int, 0): seed of the generated layout (only without ``rock_positions``).
-    - ``render_mode`` (None | "ansi" | "human"): a text grid (returned / printed).
+    - ``render_mode`` (None | "ansi" | "human" | "rgb_array"): a text grid (returned / printed),
+      or an image of the grid that shows what the agent does not see: every rock coloured by
+      its true quality (green good, red bad, grey once sampled), the rover, the exit and the
+      last check's reading.
 
     ``gym.make("guided_rl/RockSample-4-4-v0")``, ``gym.make("guided_rl/RockSample-5-7-v0")``
     and ``gym.make("guided_rl/RockSample-v0", n=7, k=8, rock_positions=[...], start=(0, 3))``.
@@ -109,7 +112,10 @@ class RockSampleEnv(gym.Env):
     - v0: initial version (classic layouts, gym-pomdp semantics, 100-step truncation).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "ansi"], "render_fps": 4}
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": ["human", "ansi", "rgb_array"],
+        "render_fps": 4,
+    }
 
     def __init__(
         self,
@@ -288,16 +294,20 @@ class RockSampleEnv(gym.Env):
             self.render()
         return obs, reward, terminated, False, info
 
-    def render(self) -> str | None:
+    def render(self) -> str | np.ndarray | None:
         """Text grid, top row y = n-1: ``@`` rover, ``G``/``B`` good/bad rock, ``s`` sampled.
 
-        Returns the string for ``render_mode="ansi"``, prints it for ``"human"``.
+        Returns the string for ``render_mode="ansi"``, prints it for ``"human"``, returns an
+        ``(H, W, 3)`` uint8 image for ``"rgb_array"``.
         """
         if self.render_mode is None:
             gym.logger.warn(
-                "render() called without a render_mode; pass render_mode='ansi' or 'human'"
+                "render() called without a render_mode; pass render_mode='ansi', 'human' or "
+                "'rgb_array'"
             )
             return None
+        if self.render_mode == "rgb_array":
+            return self._render_image()
         symbol = {_GOOD: "G", _BAD: "B", _SAMPLED: "s"}
         rows = []
         for y in range(self.n - 1, -1, -1):
@@ -317,3 +327,37 @@ class RockSampleEnv(gym.Env):
             print(text, end="")
             return None
         return text
+
+    _CELL = 48
+
+    def _render_image(self) -> np.ndarray:
+        from PIL import Image, ImageDraw
+
+        cell, n = self._CELL, self.n
+        width, height = (n + 1) * cell, n * cell + 2 * cell // 2 + 8
+        image = Image.new("RGB", (width, height), (245, 245, 240))
+        draw = ImageDraw.Draw(image)
+        top = lambda y: (n - 1 - y) * cell  # noqa: E731  (row y = n-1 at the top)
+        draw.rectangle([n * cell, 0, width - 1, n * cell - 1], fill=(255, 236, 170))
+        draw.text((n * cell + 6, n * cell // 2 - 6), "exit", fill=(120, 90, 0))
+        for i in range(n + 1):
+            draw.line([i * cell, 0, i * cell, n * cell], fill=(190, 190, 190))
+            draw.line([0, i * cell, n * cell, i * cell], fill=(190, 190, 190))
+        colours = {_GOOD: (60, 170, 75), _BAD: (205, 60, 50), _SAMPLED: (150, 150, 150)}
+        for rock, (x, y) in enumerate(self.rock_positions):
+            value = float(self._values[rock])
+            box = [x * cell + 8, top(y) + 8, x * cell + cell - 8, top(y) + cell - 8]
+            draw.rectangle(box, fill=colours[value])
+            label = f"{rock}" + (" s" if value == _SAMPLED else "")
+            draw.text((box[0] + 3, box[1] + 2), label, fill=(255, 255, 255))
+        x, y = self._pos
+        if x < n:
+            draw.ellipse(
+                [x * cell + 14, top(y) + 14, x * cell + cell - 14, top(y) + cell - 14],
+                fill=(40, 90, 220),
+                outline=(10, 30, 90),
+            )
+        reading = {_READ_NONE: "-", _READ_BAD: "bad", _READ_GOOD: "good"}[self._reading]
+        action = "-" if self._last_action is None else str(self._last_action)
+        draw.text((4, n * cell + 6), f"action {action}  reading {reading}", fill=(20, 20, 20))
+        return np.asarray(image, dtype=np.uint8)

@@ -47,14 +47,16 @@ class LoadedRun:
     source: str
     """``model.zip`` (finished run) or ``checkpoint.pkl`` (the last checkpoint)."""
 
-    def make_env(self, view: str = "test") -> gym.Env:
+    def make_env(self, view: str = "test", render_mode: str | None = None) -> gym.Env:
         """The task with the run's history wrapper: ``test`` (what the run is evaluated on:
         partial, flag 0; full for the ``full`` regime), ``full`` or ``partial``."""
-        from guided_rl.experiments.train import make_env, make_test_env
+        from guided_rl.experiments.train import make_env
 
         if view not in VIEWS:
             raise ValueError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
-        return make_test_env(self.config) if view == "test" else make_env(self.config, view)
+        if view == "test":
+            view = "full" if self.config.regime == "full" else "partial"
+        return make_env(self.config, view, render_mode=render_mode)
 
     @property
     def metric(self) -> str:

@@ -76,11 +76,20 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
     )
 
 
-def make_env(config: TrainConfig, mode: str, record_transitions: bool = False) -> gym.Env:
-    """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time)."""
+def make_env(
+    config: TrainConfig,
+    mode: str,
+    record_transitions: bool = False,
+    render_mode: str | None = None,
+) -> gym.Env:
+    """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time);
+    ``render_mode`` is passed to the task (``"rgb_array"`` for ``grl record``)."""
+    options = dict(config.env_kwargs)
+    if render_mode is not None:
+        options["render_mode"] = render_mode
     # FiniteCheck inside ReplayableEnv: a resumed episode is replayed through it, so its step
     # count stays right.
-    task = make_task(config.task, config.env_kwargs, config.hide, config.noise)
+    task = make_task(config.task, options, config.hide, config.noise)
     env = ReplayableEnv(FiniteCheck(task, config.task))
     env = HistoryObservation(
         env, mode=mode, record_transitions=record_transitions, **history_options(config)
