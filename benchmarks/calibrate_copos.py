@@ -1,6 +1,8 @@
-"""Side-by-side calibration of COPOS against sb3-contrib TRPO (spec §9 items 15-16).
+"""Side-by-side calibration of COPOS against sb3-contrib TRPO (docs/copos_reference.md §9
+items 15-16).
 
-Same networks (2x32 tanh), seeds and budget; TRPO configured as the thesis's baseline (§8.5).
+Same networks (2x32 tanh), seeds and budget; TRPO configured as the thesis's baseline
+(docs/copos_reference.md §8.5).
 Prints one JSON line per run with the mean return of the last 40 episodes.
 
     python benchmarks/calibrate_copos.py --env CartPole-v1 --steps 150000 --n-steps 2048 --seeds 0 1 2

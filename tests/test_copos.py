@@ -1,4 +1,5 @@
-"""Integration tests of the COPOS algorithm (spec §9 items 10-14 and the SB3 contract)."""
+"""Integration tests of the COPOS algorithm (docs/copos_reference.md §9 items 10-14 and the SB3
+contract). "item n" below is §9 item n there."""
 
 from __future__ import annotations
 
@@ -102,7 +103,7 @@ def test_auto_entropy_bound(n_act):
     m.learn(64 * 3)
     h0 = n_act * 0.5 * math.log(2 * math.pi * math.e)
     assert m.resolved_entropy_bound == pytest.approx(2 * h0 / (192 // 64), rel=1e-12)
-    m.learn(64 * 3 + 1)  # SB3 runs ceil(T / n_steps) iterations (pitfall 9)
+    m.learn(64 * 3 + 1)  # SB3 runs ceil(T / n_steps) iterations (copos_reference pitfall 9)
     assert m.resolved_entropy_bound == pytest.approx(2 * h0 / 4, rel=1e-12)
     m.learn(64, reset_num_timesteps=False)  # a continued run keeps its schedule
     assert m.resolved_entropy_bound == pytest.approx(2 * h0 / 4, rel=1e-12)
@@ -146,7 +147,7 @@ def test_several_envs():
     m = COPOS("MlpPolicy", env, n_steps=64, policy_kwargs=SMALL, entropy_bound="auto")
     m.learn(64 * 3 * 2)
     assert m.num_timesteps == 384 and m._n_updates == 2
-    # discrete 'auto': 2·H₀/N_iter with H₀ the mean entropy of the first batch (spec §11)
+    # discrete 'auto': 2·H₀/N_iter with H₀ the mean entropy of the first batch (copos_reference §11)
     assert 0 < m.resolved_entropy_bound <= 2 * math.log(2) / 2
 
 
@@ -213,7 +214,8 @@ def test_one_update_on_cartpole(mode):
 
 # --------------------------------------------------------------------------- item 14
 def test_pendulum_entropy_schedule_is_linear():
-    # β of the 'auto' schedule for a 300k budget at n_steps 2000 (spec §9 item 16); 10 iterations
+    # β of the 'auto' schedule for a 300k budget at n_steps 2000 (copos_reference §9 item 16);
+    # 10 iterations
     beta = 2 * 0.5 * math.log(2 * math.pi * math.e) / 150
     rec = Recorder()
     m = COPOS("MlpPolicy", "Pendulum-v1", n_steps=400, seed=0, entropy_bound=beta)

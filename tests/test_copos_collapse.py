@@ -2,13 +2,13 @@
 
 On RockSample(4,4) (partial, batch 5000, seed 0) faithful COPOS learned the exit policy, then its
 entropy jumped around and finally fell to exactly 0 with a degenerate policy (docs/copos.md,
-"Results"). The mechanism (spec §10 items 3-5): once π_old is nearly deterministic, even a
-(nearly) greedy π* satisfies the dual's KL(π*‖π_old) ≤ ε (a point mass on the mode has KL
-``−log π_old(mode)``), so the KL multiplier η goes to its 1e-12 floor (and ω too once
-H_old < β). Every η-search candidate, η' ≤ 10·η, then has a huge KL(π_old‖π') and is rejected;
-the discrete re-solve with η ∈ [η̂ − 1e-3, η̂ + 1e-3] (no floor) returns η = −1e-3; and the final
-update ``θ ← (ηθ_old + w_θ)/(η+ω)``, ``β ← β_old + w_β/η`` is applied unconditionally:
-a KL of O(1) with an entropy spike (H_old > β), or exploded parameters with entropy exactly 0
+"Results"). The mechanism (docs/copos_reference.md, pitfalls 3-5): once π_old is nearly
+deterministic, even a (nearly) greedy π* satisfies the dual's KL(π*‖π_old) ≤ ε (a point mass on
+the mode has KL ``−log π_old(mode)``), so the KL multiplier η goes to its 1e-12 floor (and ω too
+once H_old < β). Every η-search candidate, η' ≤ 10·η, then has a huge KL(π_old‖π') and is
+rejected; the discrete re-solve with η ∈ [η̂ − 1e-3, η̂ + 1e-3] (no floor) returns η = −1e-3; and
+the final update ``θ ← (ηθ_old + w_θ)/(η+ω)``, ``β ← β_old + w_β/η`` is applied unconditionally: a
+KL of O(1) with an entropy spike (H_old > β), or exploded parameters with entropy exactly 0
 (H_old < β), after which g = 0 and COPOS never updates again. Safe mode takes a backtracking
 natural-gradient step instead.
 """
@@ -67,8 +67,8 @@ def test_faithful_applies_the_exploding_step(p_best):
     first = info["solutions"][0]
     assert first.eta <= 1e-9  # the KL constraint is inactive: η at its floor
     assert info["search_accepted"] == 0.0  # every η' ≤ 10η is infeasible
-    assert info["eta"] < 0  # the discrete re-solve without a floor (pitfall 5)
-    assert info["reverted"] == 0.0  # ... and the final step is applied anyway (pitfall 4)
+    assert info["eta"] < 0  # the discrete re-solve without a floor (copos_reference pitfall 5)
+    assert info["reverted"] == 0.0  # ... and the final step is applied (copos_reference pitfall 4)
     assert info["kl"] > 10 * EPS
     if p_best == 0.99:  # H_old = 0.07 > β: ω binds, the step is an entropy spike
         assert info["entropy_after"] > info["entropy_before"] + 0.5

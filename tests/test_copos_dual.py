@@ -1,4 +1,5 @@
-"""Unit tests of the COPOS duals and η search (spec §9 items 1-5, 9 and the exact bandit of 11)."""
+"""Unit tests of the COPOS duals and η search (docs/copos_reference.md §9 items 1-5, 9 and the
+exact bandit of 11). "item n" below is §9 item n there."""
 
 from __future__ import annotations
 

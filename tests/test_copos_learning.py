@@ -1,5 +1,5 @@
-"""Slow learning checks of COPOS (spec §9 items 15-16), calibrated side by side against
-sb3-contrib TRPO with ``benchmarks/calibrate_copos.py`` (numbers in docs/copos.md).
+"""Slow learning checks of COPOS (docs/copos_reference.md §9 items 15-16), calibrated side by
+side against sb3-contrib TRPO with ``benchmarks/calibrate_copos.py`` (numbers in docs/copos.md).
 
 Run with ``pytest -m slow tests/test_copos_learning.py``.
 """
@@ -21,15 +21,15 @@ pytestmark = pytest.mark.slow
 # Calibrated with benchmarks/calibrate_copos.py (COPOS faithful vs sb3-contrib TRPO, same seeds):
 # CartPole 150k: COPOS 496.9 / 500.0 / 492.2 (seeds 0, 1, 2), TRPO 500.0 / 500.0 (seeds 0, 1).
 # Pendulum (numbers in docs/copos.md, "Results"): with the 'auto' β the entropy is a forced schedule
-# (H0 -> -H0 over the planned run, spec §6) and the KL bound then limits the mean's step to
+# (H0 -> -H0 over the run, copos_reference §6) and the KL bound then limits the mean's step to
 # ~σ·sqrt(2ε) per iteration, so the return depends on the budget: 150k -1127 / -1020, 300k -717 / -600
 # (seeds 0, 1) against TRPO's -280 / -425 (150k) and -175 / -208 (300k). That 300k run is too long for
 # CI, so the learning check runs the continuous COPOS step with the entropy constraint off (ω = 0;
 # 150k: -244 / -188, better than TRPO), which must learn like TRPO; the 'auto' schedule is checked on a short run here and
-# exactly in tests/test_copos.py (spec item 14).
+# exactly in tests/test_copos.py (copos_reference §9 item 14).
 CARTPOLE_STEPS, CARTPOLE_THRESHOLD = 150_000, 300.0
 PENDULUM_STEPS, PENDULUM_THRESHOLD = 150_000, -600.0  # calibrated: -244 / -188 (seeds 0, 1)
-SCHEDULE_STEPS, SCHEDULE_ITERS = 300_000, 10  # the spec's budget, stopped after 10 iterations
+SCHEDULE_STEPS, SCHEDULE_ITERS = 300_000, 10  # budget of copos_reference §9 item 16; 10 iterations
 
 
 class EntropyRecorder(BaseCallback):

@@ -1,4 +1,5 @@
-"""Unit tests of CompatiblePolicy: JVPs, FVP, split/order, filter (spec §9 items 6-8)."""
+"""Unit tests of CompatiblePolicy: JVPs, FVP, split/order, filter (docs/copos_reference.md §9
+items 6-8; "item n" below is §9 item n there)."""
 
 from __future__ import annotations
 
@@ -34,7 +35,7 @@ def test_default_architecture_and_init():
         assert float(m.bias.detach().abs().max()) == 0.0
     np.testing.assert_allclose(pol.head.prec.detach().numpy(), 1.0)
     np.testing.assert_allclose(pol.head.ktprec.detach().numpy(), 0.5 / 32)
-    # the optimizer covers the value parameters only (pitfall 14)
+    # the optimizer covers the value parameters only (copos_reference pitfall 14)
     opt_params = {id(p) for g in pol.optimizer.param_groups for p in g["params"]}
     assert opt_params == {id(p) for p in pol.value_params()}
     assert pol.optimizer.defaults["eps"] == 1e-8
@@ -177,7 +178,7 @@ def test_gaussian_distribution_in_natural_parameters():
     np.testing.assert_allclose(dist.distribution.stddev[0].detach().numpy(), [0.5, 2.0])
     a = th.randn(5, 2, dtype=th.float64)
     np.testing.assert_allclose(pol.log_prob_from((mean, prec), a).detach().numpy(), dist.log_prob(a).detach().numpy())
-    # KL summed over action dimensions (§0.7)
+    # KL summed over action dimensions (copos_reference §0.7)
     kl = pol.kl_from((mean, prec), (mean + 1.0, prec))
     np.testing.assert_allclose(kl.detach().numpy(), 0.5 * (4.0 + 0.25), rtol=1e-10)
     assert pol.entropy_const() == pytest.approx(float(dist.entropy()[0]), rel=1e-10)

@@ -1,4 +1,5 @@
-"""Tests of the guided_rl tasks (specs/envs.md): registration, views, invariants of section 6."""
+"""Tests of the guided_rl tasks: registration, the views convention (README "Tasks",
+docs/guidance.md "Views and frames") and the invariants stated in each task's docstring."""
 
 from __future__ import annotations
 
@@ -19,7 +20,8 @@ from guided_rl.envs.rocksample import EAST, NORTH, SAMPLE, SOUTH, WEST, RockSamp
 MUJOCO_IDS = [f"guided_rl/{t}-POMDP-v0" for t in MUJOCO_TASKS]
 ROCK_IDS = ["guided_rl/RockSample-4-4-v0", "guided_rl/RockSample-5-7-v0", "guided_rl/RockSample-v0"]
 
-# Spec section 4 table: obs size and hidden dims (inclusive) per version.
+# Thesis table 4.2, written out independently of MUJOCO_MASKS: obs size and hidden dims
+# (inclusive) per version.
 MUJOCO_TABLE = {
     "HalfCheetah": {"v5": (17, 2, 9), "v4": (17, 2, 9)},
     "Hopper": {"v5": (11, 2, 6), "v4": (11, 2, 6)},

@@ -58,7 +58,7 @@ def test_on_policy_split_per_iteration_and_env(algo, n_envs):
         assert p_full == pytest.approx(schedule(k))
         n_partial = partial_count(n_steps, p_full)
         for e in range(n_envs):
-            # first samples partial, the rest full, exactly (the spec allows one sample per env)
+            # first samples partial, the rest full, exactly (docs/guidance.md, "Mixing")
             expected = np.r_[np.zeros(n_partial), np.ones(n_steps - n_partial)]
             np.testing.assert_array_equal(flags[:, e], expected)
 

@@ -1,4 +1,7 @@
-"""Find run folders and load them into tidy pandas frames (spec grl.md §6).
+"""Find run folders and load them into tidy pandas frames.
+
+The files of a run folder are described in ``docs/guidance.md``, "What is logged", and the
+README (the run folder table).
 
 The run folder is the record: everything here is read from a run's own files
 (``config.json``, ``episodes.csv``, ``progress.csv``, ``summary.json``), never from the code

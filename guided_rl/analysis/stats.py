@@ -1,7 +1,7 @@
 """Statistics of the report: pure numpy/scipy, every random draw from an explicit seed.
 
-- Table cells (spec grl.md §6): per seed the mean of its last 40 training episodes, then the
-  mean over seeds +- the standard error ``std(ddof=1) / sqrt(n)``.
+- Table cells (``docs/report.md``, "Statistics"): per seed the mean of its last 40 training
+  episodes, then the mean over seeds +- the standard error ``std(ddof=1) / sqrt(n)``.
 - Bands: percentile bootstrap 95% confidence interval of the mean over seeds.
 - Aggregates across tasks, after Agarwal et al. (2021), "Deep RL at the edge of the statistical
   precipice" (rliable): the interquartile mean (IQM) of per-task normalised scores and the

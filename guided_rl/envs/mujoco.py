@@ -1,4 +1,4 @@
-"""Masked MuJoCo tasks (thesis table 4.2, spec section 4): hidden dims of the observation are 0.
+"""Masked MuJoCo tasks (thesis table 4.2): hidden dims of the observation are 0.
 
 Each task is :class:`~guided_rl.wrappers.partial.MaskedObservation` around the Gymnasium env,
 built by :func:`make_mujoco_task` (the registered entry point)::
@@ -28,7 +28,7 @@ from guided_rl.wrappers.partial import MaskedObservation
 
 __all__ = ["MUJOCO_MASKS", "MUJOCO_TASKS", "make_mujoco_task", "mujoco_hidden_indices"]
 
-#: Hidden dims (inclusive ranges, 0-indexed) per task and Gymnasium version (spec section 4).
+#: Hidden dims (inclusive ranges, 0-indexed) per task and Gymnasium version (thesis table 4.2).
 #: v5 drops dims for IDP (11 -> 9) and Reacher (11 -> 10), so their masks differ.
 MUJOCO_MASKS: dict[str, dict[str, tuple[int, int]]] = {
     # 6 joint angles, x and z velocity

@@ -15,13 +15,14 @@ __all__ = ["CLASSIC_LAYOUTS", "EAST", "NORTH", "SAMPLE", "SOUTH", "WEST", "RockS
 NORTH, EAST, SOUTH, WEST, SAMPLE = 0, 1, 2, 3, 4
 """Action indices; ``5 + i`` checks rock ``i``."""
 
-# Classic layouts of the literature (Smith & Simmons 2004), spec section 1: (start, rocks).
+# Classic layouts of the literature (Smith & Simmons 2004): (start, rocks).
 CLASSIC_LAYOUTS: dict[tuple[int, int], tuple[tuple[int, int], tuple[tuple[int, int], ...]]] = {
     (4, 4): ((0, 2), ((3, 1), (2, 1), (1, 3), (1, 0))),
     (5, 7): ((0, 2), ((1, 0), (2, 1), (1, 2), (2, 2), (4, 2), (0, 3), (3, 4))),
 }
 
-# Rock value encoding of the full view and sensor readings of both views (spec section 1).
+# Rock value encoding of the full view and sensor readings of both views (see the class
+# docstring, "Observation Space").
 _GOOD, _BAD, _SAMPLED = 2.0, 1.0, 0.0
 _READ_NONE, _READ_BAD, _READ_GOOD = 0.0, 1.0, 2.0
 

@@ -76,7 +76,7 @@ def _trust_region(task: TaskDefaults) -> dict[str, Any]:
 
 
 def _trpo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
-    # Table A.4, mapped onto sb3-contrib as in spec copos.md §8.5; 32x32 tanh.
+    # Table A.4, mapped onto sb3-contrib as in docs/copos_reference.md §8.5; 32x32 tanh.
     return dict(
         **_trust_region(task),
         line_search_shrinking_factor=0.5,

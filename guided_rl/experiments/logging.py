@@ -1,4 +1,6 @@
-"""The run folder's logs: ``episodes.csv`` and ``progress.csv`` (spec grl.md §6).
+"""The run folder's logs: ``episodes.csv`` and ``progress.csv``.
+
+The columns are described in ``docs/guidance.md``, "What is logged".
 
 Rows are flushed as they are written, so an interrupted run keeps every finished episode.
 """

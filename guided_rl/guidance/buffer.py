@@ -1,4 +1,4 @@
-"""Replay buffer for guided off-policy learning (spec grl.md §5).
+"""Replay buffer for guided off-policy learning (``docs/guidance.md``, "Mixing").
 
 Transitions come from :class:`~guided_rl.wrappers.history.HistoryObservation` with
 ``record_transitions=True``, which puts both renderings of the observation and of the next

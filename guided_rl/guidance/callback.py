@@ -1,4 +1,5 @@
-"""The SB3 callback that mixes full and partial samples (spec grl.md §3-§5).
+"""The SB3 callback that mixes full and partial samples (``docs/guidance.md``: "Schedules",
+"Mixing", "Regimes").
 
 It works with any SB3 / sb3-contrib algorithm and any number of vectorized environments, as long
 as every environment is wrapped in :class:`~guided_rl.wrappers.history.HistoryObservation`.

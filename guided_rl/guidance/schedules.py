@@ -1,4 +1,4 @@
-"""Schedules for ``p_full``, the share of full-state samples (spec grl.md §4).
+"""Schedules for ``p_full``, the share of full-state samples (docs/guidance.md, "Schedules").
 
 A schedule maps a counter ``k`` (on-policy: the iteration index, off-policy: the environment
 step) to ``p_full(k)`` in [0, 1]. Every schedule starts at 1. Schedules are small picklable

@@ -1,4 +1,6 @@
-"""History of frames with the full and the partial rendering kept side by side (spec grl.md §2).
+"""History of frames with the full and the partial rendering kept side by side.
+
+The convention is described in ``docs/guidance.md``, "Views and frames".
 
 A frame at step t is ``[flag_t, view_t, prev_action_t]`` (RockSample puts the previous action
 before the sensor reading, see ``history_action_position``). The observation is the last
@@ -12,7 +14,8 @@ decided by its *mode*:
 - ``"full"``: always the full history (the ``full`` regime; on-policy guidance switches the
   mode of each environment within an iteration);
 - ``"mixed"``: before every transition a Bernoulli(``p_full``) draw from the wrapper's own
-  generator decides the mode of that transition (off-policy guidance, spec grl.md §5).
+  generator decides the mode of that transition (off-policy guidance,
+  ``docs/guidance.md``, "Mixing").
 
 Because a sample is rendered as a whole, a partial sample never carries a hidden value in any
 of its frames and all its flags are 0.

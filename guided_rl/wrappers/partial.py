@@ -1,6 +1,7 @@
 """Partial-view wrappers: turn any fully observable Gymnasium env into a guided_rl task.
 
-Every wrapper here follows the one convention of the library (``docs``: specs/envs.md section 0):
+Every wrapper here follows the one convention of the library (README, "Tasks" and "Your own
+task"; ``docs/guidance.md``, "Views and frames"):
 
 * ``reset``/``step`` return the **partial view** (what the agent has at test time);
 * ``info["full_obs"]`` holds the **full view of the same step**, i.e. the inner env's observation,
@@ -78,7 +79,8 @@ def parse_hidden(hidden: int | Iterable[int | tuple[int, int]], size: int) -> tu
 
     Args:
         hidden: an int, or an iterable whose items are ints (one dim) or ``(start, stop)`` pairs
-            (an **inclusive** range of dims, as in the spec tables: ``(2, 6)`` is 2, 3, 4, 5, 6).
+            (an **inclusive** range of dims, as in the mask table of ``guided_rl.envs.mujoco``:
+            ``(2, 6)`` is 2, 3, 4, 5, 6).
         size: the size of the (1-D) observation the indices refer to.
 
     Returns:

@@ -1,4 +1,4 @@
-"""COPOS: COmpatible POlicy Search (spec ``shared/specs/copos.md``).
+"""COPOS: COmpatible POlicy Search (the algorithm step by step: ``docs/copos_reference.md``).
 
 ``COPOS`` is an sb3-contrib ``TRPO`` subclass with the COPOS step; ``CompatiblePolicy`` (alias
 ``MlpPolicy``) is its softmax / natural-parameter Gaussian actor with a separate critic.

@@ -1,12 +1,14 @@
-"""COPOS: COmpatible POlicy Search, as an SB3-compatible algorithm (spec ``shared/specs/copos.md``).
+"""COPOS: COmpatible POlicy Search, as an SB3-compatible algorithm.
 
 COPOS reuses TRPO's machinery (rollout, GAE, natural gradient by conjugate gradient on the
 Fisher-vector product, separate critic) and only replaces the step: the natural gradient
 ``w = (F + λI)⁻¹ g`` is read as the weight vector of the compatible Q-function, two Lagrange
 multipliers (η for the KL bound, ω for the entropy bound) come from a convex dual, and the
-log-linear parameters θ and the hidden-layer parameters β get different updates (spec §0.1)::
+log-linear parameters θ and the hidden-layer parameters β get different updates (§0.1)::
 
     θ ← (η θ_old + w_θ) / (η + ω)          β ← β_old + w_β / η
+
+Section (§n) and pitfall numbers refer to ``docs/copos_reference.md``.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ __all__ = ["COPOS", "MODES", "make_fvp"]
 
 SelfCOPOS = TypeVar("SelfCOPOS", bound="COPOS")
 
-#: the two modes of the algorithm (spec §11)
+#: the two modes of the algorithm (§11)
 MODES = ("faithful", "safe")
 
 #: lower bound of η in the first dual solve; a solution this close to it means the KL bound is
@@ -77,7 +79,7 @@ def _flat_grad(out: th.Tensor, params: list[th.nn.Parameter], **kwargs: Any) -> 
 def make_fvp(
     policy: CompatiblePolicy, x: th.Tensor, old: tuple[th.Tensor, ...], damping: float
 ) -> Callable[..., th.Tensor]:
-    """Fisher-vector product of spec §3 step 6: ``FVP(v) = ∇[(∇KL̄)·v] + λ v`` with
+    """Fisher-vector product of §3 step 6: ``FVP(v) = ∇[(∇KL̄)·v] + λ v`` with
     ``KL̄ = mean KL(π_old‖π)`` over the (preprocessed) states ``x`` and π_old's distribution
     parameters ``old`` (summed over action dimensions); ``fvp(v, damping=False)`` omits λv."""
     params = policy.policy_params()
@@ -97,7 +99,7 @@ class COPOS(TRPO):
     COmpatible POlicy Search (COPOS), Pajarinen et al. 2019; the main algorithm of the thesis.
 
     A subclass of sb3-contrib's TRPO that keeps its rollout collection, GAE, callbacks, logger
-    and save/load, and replaces ``train()`` by the COPOS step of spec §3. Only ``Discrete``
+    and save/load, and replaces ``train()`` by the COPOS step of §3. Only ``Discrete``
     (softmax policy) and ``Box`` (Gaussian in natural parameters) action spaces are supported.
 
     :param policy: ``"MlpPolicy"`` or a subclass of :class:`CompatiblePolicy`
@@ -112,7 +114,7 @@ class COPOS(TRPO):
     :param target_kl: KL bound ε (0.01); enforced as mean KL(π_old‖π) in the η search
     :param entropy_bound: Entropy bound β: a float ≥ 0 (bound on the mean entropy loss per
         iteration), ``"auto"`` (``2·H(π_0)/N_iter`` with ``N_iter = ceil(T / (n_steps·n_envs))``
-        for the ``total_timesteps`` T of ``learn()``, spec §6), ``None`` (no entropy constraint,
+        for the ``total_timesteps`` T of ``learn()``, §6), ``None`` (no entropy constraint,
         ω = 0) or ``"thesis"`` (default: 0.01 for Discrete, ``"auto"`` for Box, table A.1)
     :param cg_max_steps: Conjugate-gradient iterations (10)
     :param cg_damping: Damping λ of the Fisher-vector product (0.1)
@@ -271,7 +273,7 @@ class COPOS(TRPO):
         if not isinstance(self.policy, CompatiblePolicy):
             raise TypeError(f"COPOS needs a CompatiblePolicy, got {type(self.policy).__name__}")
         if not self.discrete and self._initial_entropy is None:
-            self._initial_entropy = self.policy.entropy_const()  # H(π_0), spec §6
+            self._initial_entropy = self.policy.entropy_const()  # H(π_0), §6
         spec = self.entropy_bound_spec
         if spec != "auto":
             self.resolved_entropy_bound = None if spec is None else float(spec)
@@ -285,15 +287,16 @@ class COPOS(TRPO):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> Self:
-        """Train; resolves ``entropy_bound='auto'`` from ``total_timesteps`` first (spec §6,
-        pitfall 9). With ``reset_num_timesteps=False`` an already resolved β is kept, so the
-        entropy schedule continues past the planned budget."""
+        """Train; resolves ``entropy_bound='auto'`` from ``total_timesteps`` first (§6,
+        copos_reference pitfall 9). With ``reset_num_timesteps=False`` an already resolved β is
+        kept, so the entropy schedule continues past the planned budget."""
         if self.entropy_bound_spec == "auto" and (reset_num_timesteps or self.resolved_entropy_bound is None):
             batch = self.n_steps * self.n_envs
-            # SB3 stops once num_timesteps ≥ T, i.e. after ceil(T / batch) iterations (pitfall 9)
+            # SB3 stops once num_timesteps ≥ T, i.e. after ceil(T / batch) iterations
+            # (copos_reference pitfall 9)
             self._auto_n_iter = max(1, math.ceil(total_timesteps / batch))
             if self.discrete:
-                self.resolved_entropy_bound = None  # resolved on the first batch (spec §11)
+                self.resolved_entropy_bound = None  # resolved on the first batch (§11)
             else:
                 assert self._initial_entropy is not None
                 self.resolved_entropy_bound = 2.0 * self._initial_entropy / self._auto_n_iter
@@ -314,7 +317,7 @@ class COPOS(TRPO):
         return dist_params[0][::k], dist_params[1]
 
     def _natural_gradient(self, batch: _Batch) -> tuple[th.Tensor, Any]:
-        """Spec §3 steps 5-7: g = ∇L at θ_old (full batch), the FVP on every k-th sample and
+        """§3 steps 5-7: g = ∇L at θ_old (full batch), the FVP on every k-th sample and
         w = CG(F + λI, g). Returns (g, fvp)."""
         policy = self.policy
         params = policy.policy_params()
@@ -328,7 +331,7 @@ class COPOS(TRPO):
         return g.detach(), fvp
 
     def _dual_inputs(self, batch: _Batch, w: th.Tensor) -> DiscreteDualInputs | GaussianDualInputs:
-        """Spec §3 step 9 / §4.2-4.3: the dual inputs on the full batch at the old parameters."""
+        """§3 step 9 / §4.2-4.3: the dual inputs on the full batch at the old parameters."""
         policy = self.policy
         with th.no_grad():
             if self.discrete:
@@ -361,7 +364,8 @@ class COPOS(TRPO):
             return solve_dual(kind, inp, self.target_kl, beta, x0=x0, eta_bounds=(ETA_FLOOR, None), ftol=1e-12, safe=safe)
         lo = eta_hat - 1e-3
         if not self.discrete:
-            lo = max(lo, 1e-12)  # the Gaussian re-solve floors η; the discrete one does not (pitfall 5)
+            # the Gaussian re-solve floors η; the discrete one does not (copos_reference pitfall 5)
+            lo = max(lo, 1e-12)
         return solve_dual(
             kind, inp, self.target_kl, beta, x0=(eta_hat, omega0), eta_bounds=(lo, eta_hat + 1e-3),
             ftol=1e-16, safe=safe,
@@ -371,7 +375,8 @@ class COPOS(TRPO):
         self, flat_old: th.Tensor, w: th.Tensor, eta: float, omega: float, eta_beta_floor: float
     ) -> th.Tensor:
         """θ' = (η θ_old + w_θ)/(η + ω) (log-linear), β' = β_old + w_β / η (non-linear), §0.1.
-        In safe mode the non-linear update uses max(η, floor) (pitfall 3). Float64 arithmetic."""
+        In safe mode the non-linear update uses max(η, floor) (copos_reference pitfall 3).
+        Float64 arithmetic."""
         policy = self.policy
         old64, w64 = flat_old.double(), w.double()
         beta_old, theta_old = policy.split(old64)
@@ -383,7 +388,7 @@ class COPOS(TRPO):
 
     def _evaluate(self, batch: _Batch, flat: th.Tensor) -> tuple[float, float, float]:
         """(surrogate L, mean KL(π_old‖π), mean entropy) of the parameters ``flat`` on the full
-        batch; NaN when the parameters do not define a distribution (pitfall 7)."""
+        batch; NaN when the parameters do not define a distribution (copos_reference pitfall 7)."""
         policy = self.policy
         if not bool(th.isfinite(flat).all()):
             return float("nan"), float("nan"), float("nan")
@@ -441,7 +446,7 @@ class COPOS(TRPO):
 
     # ------------------------------------------------------------------ train
     def train(self) -> None:
-        """One COPOS iteration on the collected rollout buffer (spec §3 steps 3-11)."""
+        """One COPOS iteration on the collected rollout buffer (§3 steps 3-11)."""
         policy = self.policy
         policy.set_training_mode(True)
         self._update_learning_rate(policy.optimizer)
@@ -468,7 +473,7 @@ class COPOS(TRPO):
         batch = _Batch(x=x, actions=actions, adv=adv.to(x.dtype), returns=data.returns, old=old, logp_old=logp_old)
         self.last_entropy = h_old
 
-        # entropy bound β; discrete 'auto' uses H₀ averaged over the first batch (spec §11)
+        # entropy bound β; discrete 'auto' uses H₀ averaged over the first batch (§11)
         if self.entropy_bound_spec == "auto" and self.resolved_entropy_bound is None:
             if self._auto_n_iter is None:
                 raise RuntimeError("entropy_bound='auto' needs learn(total_timesteps) to be resolved")
@@ -556,7 +561,8 @@ class COPOS(TRPO):
                 reverted = float(step_path == "reverted")
             elif not math.isfinite(kl_new):
                 # Not in the original (whose run would then sample NaN actions): parameters that
-                # define no distribution (e.g. prec ≤ 0, pitfall 7) are never applied.
+                # define no distribution (e.g. prec ≤ 0, copos_reference pitfall 7) are never
+                # applied.
                 reverted = 1.0
                 applied, step_path = flat_old, "reverted"
                 warnings.warn(

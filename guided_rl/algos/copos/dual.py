@@ -1,4 +1,4 @@
-"""The COPOS dual problems (spec §4), in numpy/scipy float64, with no SB3 dependency.
+"""The COPOS dual problems (copos_reference §4), in numpy/scipy float64, with no SB3 dependency.
 
 Given the compatible Q-function ``Q̃_w(s,a) = ∇ log π_old(a|s)ᵀ w``, the trust-region problem
 
@@ -13,7 +13,9 @@ with gradient ``∂G/∂η = ε − E_s KL(π*‖π_old)`` and ``∂G/∂ω = β
 Two closed forms are implemented: softmax (§4.2) and diagonal Gaussian with state-independent
 precision in natural parameters (§4.3). :func:`solve_dual` wraps ``scipy.optimize.minimize``
 (SLSQP) with the original's settings (§4.4) in ``faithful`` mode, and explicit constraints plus
-a success check in ``safe`` mode (pitfalls 5, 6).
+a success check in ``safe`` mode (copos_reference pitfalls 5, 6).
+
+Section (§n) and pitfall numbers refer to ``docs/copos_reference.md``.
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ __all__ = [
 ]
 
 LOG_2PI = math.log(2.0 * math.pi)
-#: value returned by the original objective at invalid points (§4.4, pitfall 6)
+#: value returned by the original objective at invalid points (§4.4, copos_reference pitfall 6)
 BARRIER = 1e6
 PREC_RANGE = (1e-12, 1e12)  # valid new precisions (§4.4)
 KTPREC_MAX = 1e12
@@ -253,14 +255,15 @@ def solve_dual(
     :param kind: ``"discrete"`` or ``"gaussian"``
     :param inp: the dual inputs
     :param eps: KL bound ε
-    :param beta: entropy bound β; ``None`` switches the entropy constraint off (ω = 0; pitfall 15)
+    :param beta: entropy bound β; ``None`` switches the entropy constraint off (ω = 0;
+        copos_reference pitfall 15)
     :param x0: start point, default (1, 0.5) discrete / (0.5, 2.0) Gaussian
     :param eta_bounds: bounds of η; ``(η̂−1e-3, η̂+1e-3)`` for the re-solve with η pinned
     :param omega_lower: lower bound of ω, default 1e-12 (discrete, an inequality) or −100
         (Gaussian, which makes the entropy constraint an equality, §6)
     :param ftol: SLSQP ftol (1e-12 first solve, 1e-16 re-solve)
-    :param safe: explicit linear constraints instead of the barrier (pitfall 6) and a success
-        check; in faithful mode ``success`` is only reported, never acted upon
+    :param safe: explicit linear constraints instead of the barrier (copos_reference pitfall 6)
+        and a success check; in faithful mode ``success`` is only reported, never acted upon
     :param maxiter: SLSQP iteration limit
     :return: the solution, with the original's post-fixes applied
     """
@@ -275,7 +278,7 @@ def solve_dual(
     if omega_lower is None:
         omega_lower = -100.0 if gaussian else 1e-12
     eta0, omega0 = float(x0[0]), float(x0[1])
-    # The Gaussian dual with β off uses η alone ("the log-det term then uses η alone", §4.4);
+    # The Gaussian dual with β off uses η alone, also in its log-det term (§4.4);
     # the discrete one optimises ω jointly and zeroes it afterwards (a quirk kept in faithful mode).
     fix_omega = entropy_off and (gaussian or safe)
     if fix_omega:
@@ -288,7 +291,7 @@ def solve_dual(
             eta0 *= 2.0
     lo, hi = eta_bounds
     if safe and lo is not None:
-        lo = max(lo, 1e-12)  # pitfall 5
+        lo = max(lo, 1e-12)  # copos_reference pitfall 5
     eta0 = min(max(eta0, lo if lo is not None else eta0), hi if hi is not None else eta0)
 
     def objective(x: np.ndarray) -> tuple[float, np.ndarray]:
@@ -304,7 +307,7 @@ def solve_dual(
 
     constraints: list[dict[str, Any]] = []
     if safe:
-        # Explicit linear constraints (pitfall 6): η + ω > 0 and, for the Gaussian,
+        # Explicit linear constraints (copos_reference pitfall 6): η + ω > 0 and, for the Gaussian,
         # 1e-12 (η+ω) < Λ_i = η p_i + w_p,i < 1e12 (η+ω), which implies Λ ≻ 0.
         margin = 1e-10
         if not fix_omega:

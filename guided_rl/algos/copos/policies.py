@@ -1,4 +1,4 @@
-"""Compatible policies for COPOS (spec §2).
+"""Compatible policies for COPOS (copos_reference §2).
 
 The policy is log-linear in its last-layer ("compatible") parameters θ given the features
 ``φ_β(s)`` of a small tanh network with parameters β:
@@ -11,6 +11,8 @@ The flat parameter order used by COPOS is ``[β..., θ...]`` where θ is ``[thet
 ``[prec, ktprec]`` (continuous). Observations (Box) pass through a running mean/std filter kept
 in registered buffers (so ``save``/``load`` keeps it), updated once per iteration by COPOS.
 The value function is a separate network that shares the filter.
+
+Section (§n) and pitfall numbers refer to ``docs/copos_reference.md``.
 """
 
 from __future__ import annotations
@@ -48,7 +50,7 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 
 def normc_(weight: th.Tensor, std: float = 1.0) -> th.Tensor:
-    """baselines' ``normc_initializer`` (spec §2): Gaussian, then each unit's incoming weight
+    """baselines' ``normc_initializer`` (§2): Gaussian, then each unit's incoming weight
     vector scaled to norm ``std``. torch ``Linear.weight`` is (out, in), so rows are normalised."""
     with th.no_grad():
         weight.normal_()
@@ -69,7 +71,8 @@ def _mlp(in_dim: int, sizes: list[int], activation_fn: type[nn.Module]) -> nn.Se
 
 
 # ---------------------------------------------------------------------------------------------
-# Closed-form quantities on distribution parameters (sum over action dimensions, §0.7 / pitfall 2)
+# Closed-form quantities on distribution parameters (sum over action dimensions, §0.7 /
+# copos_reference pitfall 2)
 # ---------------------------------------------------------------------------------------------
 def categorical_kl(logits_p: th.Tensor, logits_q: th.Tensor) -> th.Tensor:
     """Per-state KL(p‖q) of two softmax distributions given their logits, shape (N,)."""
@@ -86,7 +89,7 @@ def categorical_entropy(logits: th.Tensor) -> th.Tensor:
 
 def gaussian_kl(mean_p: th.Tensor, prec_p: th.Tensor, mean_q: th.Tensor, prec_q: th.Tensor) -> th.Tensor:
     """Per-state KL(p‖q) of diagonal Gaussians given means (N, A) and precisions (A,), summed over
-    action dimensions (spec §0.7). NaN when a precision is not positive (pitfall 7)."""
+    action dimensions (§0.7). NaN when a precision is not positive (copos_reference pitfall 7)."""
     ratio = prec_q / prec_p  # σ_p² / σ_q²
     kl = 0.5 * (ratio + prec_q * (mean_p - mean_q) ** 2 - 1.0 - th.log(ratio))
     return kl.sum(dim=-1)
@@ -104,7 +107,7 @@ def gaussian_log_prob(actions: th.Tensor, mean: th.Tensor, prec: th.Tensor) -> t
 
 class CompatiblePolicy(BasePolicy):
     """
-    Actor-critic policy with a compatible (log-linear last layer) actor for COPOS (spec §2).
+    Actor-critic policy with a compatible (log-linear last layer) actor for COPOS (§2).
 
     :param observation_space: Observation space (Box, Discrete, MultiDiscrete or MultiBinary;
         Box observations go through the running filter, the discrete ones are one-hot encoded)
@@ -121,8 +124,8 @@ class CompatiblePolicy(BasePolicy):
     :param use_sde: Must be False (gSDE is not compatible with COPOS)
     :param squash_output: Must be False
     :param optimizer_class: Optimizer of the value function (over the value parameters only,
-        pitfall 14)
-    :param optimizer_kwargs: Keyword arguments of the optimizer, default ``{"eps": 1e-8}`` (spec §0.5)
+        copos_reference pitfall 14)
+    :param optimizer_kwargs: Keyword arguments of the optimizer, default ``{"eps": 1e-8}`` (§0.5)
     :param normalize_images: Unused (kept for the SB3 signature); images are not supported specially
     """
 
@@ -184,7 +187,7 @@ class CompatiblePolicy(BasePolicy):
             th.as_tensor(self.observation_space.sample()[None]), self.observation_space
         ).shape[1:]))
         self.obs_dim = obs_dim
-        # Running mean/std filter (spec §2): sum 0, sum of squares 1e-2, count 1e-2; float64.
+        # Running mean/std filter (§2): sum 0, sum of squares 1e-2, count 1e-2; float64.
         self.register_buffer("obs_sum", th.zeros(obs_dim, dtype=th.float64))
         self.register_buffer("obs_sumsq", th.full((obs_dim,), 1e-2, dtype=th.float64))
         self.register_buffer("obs_count", th.tensor(1e-2, dtype=th.float64))
@@ -200,21 +203,22 @@ class CompatiblePolicy(BasePolicy):
             self.action_dim = n_act
             self.action_dist: Distribution = CategoricalDistribution(n_act)
             theta = th.empty(d, n_act).uniform_(-self.theta_init, self.theta_init)
-            self.head.theta = nn.Parameter(theta)  # spec §2: U(-0.1, 0.1), no bias
+            self.head.theta = nn.Parameter(theta)  # §2: U(-0.1, 0.1), no bias
         else:
             act_dim = int(np.prod(self.action_space.shape))
             self.action_dim = act_dim
             self.action_dist = DiagGaussianDistribution(act_dim)
             prec = th.full((act_dim,), 1.0 / self.init_std**2)
-            self.head.prec = nn.Parameter(prec)  # precision, parametrised directly (pitfall 7)
+            # precision, parametrised directly (copos_reference pitfall 7)
+            self.head.prec = nn.Parameter(prec)
             self.head.ktprec = nn.Parameter((0.5 / d) * prec.expand(d, act_dim).clone())  # §2
-        # Value function: separate network, normc(1.0) everywhere, linear output (spec §2)
+        # Value function: separate network, normc(1.0) everywhere, linear output (§2)
         self.vf_features = _mlp(obs_dim, self.net_arch["vf"], self.activation_fn)
         vf_dim = self.net_arch["vf"][-1] if self.net_arch["vf"] else obs_dim
         self.value_net = nn.Linear(vf_dim, 1)
         normc_(self.value_net.weight, 1.0)
         nn.init.zeros_(self.value_net.bias)
-        # Optimizer over the value parameters only (pitfall 14)
+        # Optimizer over the value parameters only (copos_reference pitfall 14)
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.value_params(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
@@ -268,7 +272,7 @@ class CompatiblePolicy(BasePolicy):
         return list(self._params_cached()[1])
 
     def policy_params(self) -> list[nn.Parameter]:
-        """All actor parameters in the flat order ``[β..., θ...]`` (spec §2)."""
+        """All actor parameters in the flat order ``[β..., θ...]`` (§2)."""
         return self.beta_params() + self.theta_params()
 
     def value_params(self) -> list[nn.Parameter]:
@@ -309,7 +313,7 @@ class CompatiblePolicy(BasePolicy):
         return out
 
     def split(self, flat: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """``split(w)``: (w_β, w_θ), w_θ being the last ``n_theta`` entries (spec §2)."""
+        """``split(w)``: (w_β, w_θ), w_θ being the last ``n_theta`` entries (§2)."""
         n_beta = flat.numel() - self.n_theta
         return flat[:n_beta], flat[n_beta:]
 
@@ -328,7 +332,7 @@ class CompatiblePolicy(BasePolicy):
 
     @property
     def obs_std(self) -> th.Tensor:
-        # spec §2: std = sqrt(max(E[x²] − mean², 1e-2)), i.e. a floor of 0.1
+        # §2: std = sqrt(max(E[x²] − mean², 1e-2)), i.e. a floor of 0.1
         return th.sqrt(th.clamp(self.obs_sumsq / self.obs_count - self.obs_mean**2, min=1e-2))
 
     def _filter_stats(self) -> tuple[th.Tensor, th.Tensor]:
@@ -344,7 +348,7 @@ class CompatiblePolicy(BasePolicy):
         return cache[1], cache[2]
 
     def update_obs_filter(self, raw_obs: th.Tensor) -> None:
-        """Add a batch of raw observations to the running filter (once per iteration, spec §2)."""
+        """Add a batch of raw observations to the running filter (once per iteration, §2)."""
         if not self.use_filter:
             return
         x = preprocess_obs(raw_obs, self.observation_space).reshape(raw_obs.shape[0], -1).double()
@@ -354,7 +358,7 @@ class CompatiblePolicy(BasePolicy):
             self.obs_count += x.shape[0]
 
     def preprocess(self, obs: PyTorchObs) -> th.Tensor:
-        """Raw observations -> network input: one-hot / flatten, then filter and clip (spec §2)."""
+        """Raw observations -> network input: one-hot / flatten, then filter and clip (§2)."""
         x = preprocess_obs(obs, self.observation_space)  # type: ignore[arg-type]
         x = x.reshape(x.shape[0], -1)
         dtype = self._params_cached()[1][0].dtype
@@ -427,7 +431,7 @@ class CompatiblePolicy(BasePolicy):
         mean, prec = dist_params
         return gaussian_entropy(prec).expand(mean.shape[0])
 
-    # ------------------------------------------------------------------ JVPs (spec §4.2, §4.3)
+    # ------------------------------------------------------------------ JVPs (§4.2, §4.3)
     def features_jvp(self, x: th.Tensor, w_beta: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
         """(φ_β(x), J_β φ_β(x) · w_β) by forward-mode AD; ``x`` preprocessed."""
         beta = [p.detach() for p in self.beta_params()]

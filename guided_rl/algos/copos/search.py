@@ -1,5 +1,8 @@
-"""Small numerical helpers of COPOS: the faithful η search (spec §5) and a zero-start conjugate
-gradient solver (spec §3 step 7, pitfall 11). No SB3 dependency."""
+"""Small numerical helpers of COPOS: the faithful η search (§5) and a zero-start conjugate
+gradient solver (§3 step 7, copos_reference pitfall 11). No SB3 dependency.
+
+Section (§n) and pitfall numbers refer to ``docs/copos_reference.md``.
+"""
 
 from __future__ import annotations
 
@@ -41,7 +44,7 @@ def eta_search(
     ratio_bounds: tuple[float, float] = (0.1, 10.0),
 ) -> EtaSearchResult:
     """
-    The original ``eta_search`` (spec §5), reproduced exactly: the trial values **compound**,
+    The original ``eta_search`` (§5), reproduced exactly: the trial values **compound**,
     because η is overwritten on every accepted trial and the next trial is ``r · η``.
 
     :param eta: the dual's η
