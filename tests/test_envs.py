@@ -138,7 +138,7 @@ def test_spec_json_round_trip_rebuilds_the_task(task_id):
 
 def test_make_task_unknown_id_suggests_close_match():
     with pytest.raises(
-        ValueError, match=r"unknown task 'guided_rl/Hoper-POMDP-v0'; known tasks: "
+        ValueError, match=r"unknown task 'guided_rl/Hoper-POMDP-v0' \(did you mean .*\); known"
     ) as e:
         make_task("guided_rl/Hoper-POMDP-v0")
     assert "did you mean 'guided_rl/Hopper-POMDP-v0'" in str(e.value)

@@ -10,10 +10,11 @@ string entry points.
 
 from __future__ import annotations
 
-import difflib
 from typing import Any
 
 import gymnasium as gym
+
+from guided_rl.suggest import did_you_mean
 
 __all__ = ["TASK_IDS", "make_task", "register_envs"]
 
@@ -91,9 +92,7 @@ def make_task(task_id: str, **kwargs: Any) -> gym.Env:
     """
     register_envs()
     if task_id not in gym.registry:
-        close = difflib.get_close_matches(task_id, TASK_IDS, n=1, cutoff=0.6)
-        if not close:  # also try ids typed without the namespace
-            close = difflib.get_close_matches(f"guided_rl/{task_id}", TASK_IDS, n=1, cutoff=0.6)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
-        raise ValueError(f"unknown task '{task_id}'; known tasks: {', '.join(TASK_IDS)}{hint}")
+        # also try ids typed without the namespace
+        hint = did_you_mean(task_id, TASK_IDS, f"guided_rl/{task_id}")
+        raise ValueError(f"unknown task '{task_id}'{hint}; known tasks: {', '.join(TASK_IDS)}")
     return gym.make(task_id, **kwargs)

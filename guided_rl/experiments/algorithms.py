@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import inspect
 import math
 from collections.abc import Callable
@@ -12,6 +11,7 @@ from typing import Any
 import torch.nn as nn
 
 from guided_rl.experiments.tasks import TaskDefaults
+from guided_rl.suggest import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -229,8 +229,7 @@ def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: d
         if key in OWNED_BY_GRL:
             raise ValueError(f"{algo}: {key} is set by grl, not by --set; {OWNED_BY_GRL[key]}")
         if key not in accepted:
-            close = difflib.get_close_matches(key, sorted(accepted), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, sorted(accepted))
             raise ValueError(f"{algo} has no parameter {key!r}{hint}")
     kwargs = spec.defaults(task, discrete)
     kwargs.update(overrides)

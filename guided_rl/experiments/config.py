@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from guided_rl.suggest import did_you_mean
 
 REGIMES = ("full", "partial", "guided")
 REPLAY_MIXINGS = ("step", "sample")
@@ -18,8 +19,7 @@ TRUNCATIONS = ("bootstrap", "terminal")
 
 
 def _suggest(word: str, choices) -> str:
-    close = difflib.get_close_matches(word, list(choices), n=1)
-    return f" (did you mean {close[0]!r}?)" if close else ""
+    return did_you_mean(word, choices)
 
 
 @dataclass

@@ -6,7 +6,6 @@ live in ``guided_rl/data/thesis_results.csv``; ``grl report`` prints them next t
 
 from __future__ import annotations
 
-import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -14,6 +13,7 @@ from typing import Any
 from guided_rl.envs.mujoco import MUJOCO_TASKS as MUJOCO
 from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.tasks import task_defaults
+from guided_rl.suggest import did_you_mean
 
 # Reproductions run COPOS in safe mode: faithful mode reproduces the original's irreversible
 # collapse once a discrete policy has converged (eta at its floor, an exploding final step;
@@ -183,7 +183,6 @@ PRESETS: dict[str, Preset] = {
 
 def get_preset(name: str) -> Preset:
     if name not in PRESETS:
-        close = difflib.get_close_matches(name, list(PRESETS), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name, PRESETS)
         raise ValueError(f"unknown preset {name!r}{hint}; presets: {', '.join(PRESETS)}")
     return PRESETS[name]

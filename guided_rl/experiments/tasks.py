@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import importlib
 import inspect
 import re
@@ -13,6 +12,7 @@ import gymnasium as gym
 
 import guided_rl  # noqa: F401  (registers the tasks)
 from guided_rl.envs.mujoco import MUJOCO_TASKS
+from guided_rl.suggest import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -61,9 +61,8 @@ def check_task_id(task: str) -> None:
         known = [t for t in gym.registry if t.startswith("guided_rl/")]
         # A grl short name ("Hopper-POMDP", as presets and sweeps accept) means our task.
         ours = f"guided_rl/{task}-v0"
-        close = [ours] if ours in gym.registry else []
-        close = close or difflib.get_close_matches(str(task), list(gym.registry), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = f" (did you mean {ours!r}?)" if ours in gym.registry else ""
+        hint = hint or did_you_mean(task, gym.registry)
         raise ValueError(
             f"unknown task {task!r}{hint}; guided_rl tasks: {', '.join(sorted(known))} "
             "(a task of your own: --task your.module:YourEnv-v0)"
@@ -79,8 +78,7 @@ def _check_module_task(task: str) -> None:
     except ImportError as err:
         raise ValueError(f"task {task!r}: cannot import module {module!r} ({err})") from None
     if env_id not in gym.registry:
-        close = difflib.get_close_matches(env_id, list(gym.registry), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(env_id, gym.registry)
         raise ValueError(
             f"task {task!r}: module {module!r} was imported but registers no env {env_id!r}{hint}"
         )
@@ -139,8 +137,7 @@ def make_task(
         if match is None or match.group(1) not in options:
             raise
         key, listed = match.group(1), _listed_options(task)
-        close = difflib.get_close_matches(key, listed, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(key, listed)
         raise ValueError(
             f"task {task} has no option {key!r}{hint}; options it names: {', '.join(listed)}"
         ) from None
