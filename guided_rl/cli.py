@@ -43,6 +43,12 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="a time-limit cut: bootstrap (SB3, default) or terminal (the thesis's baselines)",
     )
     p.add_argument(
+        "--schedule-end",
+        type=float,
+        dest="schedule_end",
+        help="fraction of training where p_full reaches 0 (default 0.5)",
+    )
+    p.add_argument(
         "--hide",
         help="make a task of a fully observable env: hide these dims, e.g. 2-6 or 0,3,5-7",
     )
@@ -79,12 +85,6 @@ def _add_train(sub) -> None:
     p.add_argument("--steps", type=int, help="training budget in environment steps")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--schedule", help="p_full shape: linear (default), exponential, cosine")
-    p.add_argument(
-        "--schedule-end",
-        type=float,
-        dest="schedule_end",
-        help="fraction of training where p_full reaches 0 (default 0.5)",
-    )
     p.add_argument(
         "--replay-mixing", dest="replay_mixing", help="guided SAC: step (thesis, default) or sample"
     )
@@ -234,7 +234,13 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     if args.env_kwargs:
         overrides["env_kwargs"] = _parse_assignments(args.env_kwargs, "--env-set")
     for name in (
-        *RUN_OPTIONS, "truncation", "clear_history_on_reset", "tensorboard", "hide", "noise"
+        *RUN_OPTIONS,
+        "truncation",
+        "clear_history_on_reset",
+        "tensorboard",
+        "hide",
+        "noise",
+        "schedule_end",
     ):
         if getattr(args, name) is not None:
             overrides[name] = getattr(args, name)
