@@ -128,7 +128,7 @@ def test_missing_ray_address_is_a_clear_error(tmp_path, capsys):
     assert not any(tmp_path.iterdir())  # nothing started, nothing written
 
 
-def test_ray_backend_matches_local_backend(tmp_path):
+def test_ray_backend_matches_local_backend_and_stops_on_sigterm(tmp_path):
     pytest.importorskip("ray")
     port = 26379
     ray_bin = os.path.join(os.path.dirname(sys.executable), "ray")
@@ -172,8 +172,34 @@ def test_ray_backend_matches_local_backend(tmp_path):
             a = local / "RockSample-4-4" / run / "seed0" / "episodes.csv"
             b = remote / "RockSample-4-4" / run / "seed0" / "episodes.csv"
             assert a.read_text() == b.read_text(), run
+        _sigterm_stops_the_ray_runs(base, port, env, tmp_path / "stopped")
     finally:
         subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=300)
+
+
+def _sigterm_stops_the_ray_runs(base, port, env, out):
+    """SIGTERM on a Ray sweep stops its running tasks (their folders are released and resume),
+    exits non-zero with one line and no traceback, and leaves each run a checkpoint to resume."""
+    from guided_rl.experiments.lock import is_locked
+
+    long = [*base[:-4], "--steps", "200000", "--set", "n_steps=250", "--checkpoint-interval", "500"]
+    cmd = [*long, "--backend", "ray", "--address", f"127.0.0.1:{port}", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    runs = [out / "RockSample-4-4" / r / "seed0" for r in ("trpo-guided", "trpo-partial")]
+    deadline = time.time() + 240
+    while not all((r / CHECKPOINT_NAME).exists() for r in runs):
+        assert proc.poll() is None and time.time() < deadline, proc.communicate()
+        time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "stopped by SIGTERM; 2 running run(s) stopped with it" in err
+    assert "Traceback" not in err and err.strip().count("\n") == 0, err
+    deadline = time.time() + 60  # the cancelled tasks let go of their folders
+    while any(is_locked(r) for r in runs):
+        assert time.time() < deadline, [is_locked(r) for r in runs]
+        time.sleep(0.5)
+    assert all((r / CHECKPOINT_NAME).exists() and not (r / "summary.json").exists() for r in runs)
 
 
 def test_preset_copos_runs_in_safe_mode_unless_overridden():

@@ -262,15 +262,28 @@ def _run_ray(todo: list[SweepRun], workers: int, address, status, total, echo, o
         address=address,
         ignore_reinit_error=True,
         log_to_driver=False,
+        logging_level="WARNING",  # no "Connecting to existing Ray cluster" lines on stderr
         **({} if address else {"num_cpus": workers, "include_dashboard": False}),
     )
+    # The handler only notes the signal: an exception raised inside Ray's own signal check
+    # would reach us wrapped in another one. The loop below looks at the note twice a second.
+    received: list[int] = []
+    previous = {
+        sig: signal.signal(sig, lambda signum, frame: received.append(signum))
+        for sig in (signal.SIGTERM, signal.SIGINT)
+    }
+    refs: dict = {}
     try:
         # A killed worker is retried; the retry resumes the run from its last checkpoint.
         remote = ray.remote(num_cpus=1, max_retries=3)(_train_remote)
         started = time.perf_counter()
         refs = {remote.remote(r.config.to_dict(), str(r.out.resolve())): r for r in todo}
         while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
+            if received:
+                raise SweepStopped(received[0], 0)
+            ready, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            if not ready:
+                continue  # wake up now and then, so that a signal is handled promptly
             run = refs.pop(ready[0])
             try:
                 ray.get(ready[0])
@@ -280,5 +293,31 @@ def _run_ray(todo: list[SweepRun], workers: int, address, status, total, echo, o
                 status[run.name] = f"failed: {type(err).__name__}: {str(err).splitlines()[0]}"
                 outcome = status[run.name]
             _progress(status, total, run.name, outcome, started, echo)
+    except (SweepStopped, KeyboardInterrupt) as stop:
+        for sig in previous:  # a second signal must not interrupt the clean-up
+            signal.signal(sig, signal.SIG_IGN)
+        running = _cancel_ray_runs(ray, refs)
+        signum = stop.signum if isinstance(stop, SweepStopped) else signal.SIGINT
+        raise SweepStopped(signum, running) from None
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         ray.shutdown()
+
+
+def _cancel_ray_runs(ray, refs: dict, grace: float = 60.0) -> int:
+    """Stop the sweep's Ray tasks: a KeyboardInterrupt in each running ``grl train`` (it stops
+    between two steps and releases its run folder; it resumes from its last checkpoint), queued
+    ones are dropped; after ``grace`` seconds a task's worker is killed. Returns how many of
+    them had started their run."""
+    for ref in refs:
+        ray.cancel(ref, force=False)
+    deadline = time.monotonic() + grace
+    for ref in refs:
+        try:
+            ray.get(ref, timeout=max(0.1, deadline - time.monotonic()))
+        except ray.exceptions.GetTimeoutError:
+            ray.cancel(ref, force=True)
+        except Exception:  # noqa: BLE001 - cancelled, or stopped with an error: stopped
+            pass
+    return sum(run_state(run.out) in ("resumable", "started") for run in refs.values())
