@@ -1,6 +1,7 @@
 # guided_rl: two commands are all a new user needs.
 #   make demo   create .venv, install guided-rl, run a short guided-vs-partial comparison
-#   make test   create/update .venv with the dev extras and run the test suite
+#   make test   create/update .venv with the dev extras and run the test suite (SLOW=1: with the
+#               slow learning checks, as CI does)
 PYTHON ?= python3.11
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -26,12 +27,15 @@ $(VENV)/.installed-dev: pyproject.toml | $(BIN)/python
 demo: $(VENV)/.installed
 	$(BIN)/grl demo
 
+# With SLOW=1 the slow learning checks run in the same pytest session, so the test processes
+# share them out with the rest (one session balances better than two in a row).
+MARKS  := $(if $(filter 1,$(SLOW)),-m "slow or not slow",)
+
 # pytest exits 5 when it collected no test: that must fail, never pass silently.
 test: $(VENV)/.installed-dev
-	$(BIN)/python -m pytest -q -n $(JOBS); rc=$$?; \
+	$(BIN)/python -m pytest -q -n $(JOBS) $(MARKS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
-	[ $$rc -eq 0 ] || exit $$rc
-	@if [ "$(SLOW)" = "1" ]; then $(MAKE) --no-print-directory test-slow; fi
+	exit $$rc
 
 test-slow: $(VENV)/.installed-dev
 	$(BIN)/python -m pytest -q -n $(JOBS) -m slow; rc=$$?; \
