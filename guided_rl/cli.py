@@ -543,6 +543,14 @@ def main(argv: list[str] | None = None) -> int:
         # Point stdout at devnull so that the interpreter's final flush does not raise again.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
+    except OSError as err:
+        # The machine's, not the user's or ours: a full disk, a read-only or vanished folder.
+        where = f" ({err.filename})" if err.filename else ""
+        hint = "; rerun the same command to resume" if args.command in ("train", "sweep") else ""
+        print(
+            f"grl {args.command}: error: {err.strerror or err}{where}{hint}", file=sys.stderr
+        )
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

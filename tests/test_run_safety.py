@@ -172,3 +172,34 @@ def test_a_crashed_start_leaves_the_folder_reusable(tmp_path, capsys):
     capsys.readouterr()
     assert main(["train", *ARGS, "--steps", "256", "--out", str(out)]) == 0  # corrected command
     assert json.loads((out / "config.json").read_text())["task"] == "guided_rl/RockSample-4-4-v0"
+
+
+def test_a_full_disk_while_logging_is_one_line_and_the_rerun_resumes(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from guided_rl.experiments import logging as run_logging
+
+    args = ["train", *ARGS, "--steps", "2000", "--checkpoint-interval", "500", "--set",
+            "n_steps=250"]
+    reference = tmp_path / "reference"
+    assert main([*args, "--out", str(reference)]) == 0
+    capsys.readouterr()
+
+    out = tmp_path / "run"
+    write, calls = run_logging.CsvLog.write, {"n": 0}
+
+    def fills_up(self, row):
+        calls["n"] += 1
+        if calls["n"] == 150:  # some episodes after the first checkpoint
+            raise OSError(errno.ENOSPC, "No space left on device", str(self.path))
+        write(self, row)
+
+    monkeypatch.setattr(run_logging.CsvLog, "write", fills_up)
+    assert main([*args, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "No space left on device" in err and "rerun the same command to resume" in err
+    monkeypatch.setattr(run_logging.CsvLog, "write", write)
+    assert main([*args, "--out", str(out)]) == 0  # space freed: the same command resumes
+    for name in ("episodes.csv", "progress.csv", "eval.csv"):
+        assert (out / name).read_text() == (reference / name).read_text(), name
