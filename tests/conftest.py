@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import os
+import tempfile
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
 
 import guided_rl  # noqa: F401  (registers the tasks)
+
+# Rates measured by `grl sweep --dry-run` go to a cache of the test session, never to the
+# user's ~/.cache (subprocesses inherit it).
+os.environ["GRL_CACHE_DIR"] = tempfile.mkdtemp(prefix="grl-test-cache-")
 
 
 class ToyPOMDP(gym.Env):

@@ -219,7 +219,8 @@ def test_sweep_env_set_merges_over_the_preset_task_options(tmp_path, capsys):
     assert {tuple(sorted(r.env_kwargs.items())) for r in runs} == {
         (("terminate_when_unhealthy", False), ("version", "v4"))
     }
-    argv = ["sweep", "--preset", "table4.4", "--algo", "copos", "--seeds", "1", "--dry-run"]
+    argv = ["sweep", "--preset", "table4.4", "--algo", "copos", "--seeds", "1", "--dry-run",
+            "--no-cost"]
     assert main([*argv, "--env-set", "blind_fill=hold", "--out", str(tmp_path)]) == 0
     capsys.readouterr()
     # A typo in a task option or a hyperparameter is named before any run starts.

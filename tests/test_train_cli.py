@@ -164,7 +164,7 @@ def test_config_typo_is_named(tmp_path, capsys):
 def test_closed_pipe_is_not_a_traceback(tmp_path):
     """`grl sweep --dry-run | head -1`: the reader leaves early; grl stops without a traceback."""
     argv = [sys.executable, "-m", "guided_rl.cli", "sweep", "--preset", "table4.5"]
-    argv += ["--seeds", "50", "--dry-run", "--out", str(tmp_path)]  # ~300 kB, over a pipe buffer
+    argv += ["--seeds", "50", "--dry-run", "--no-cost", "--out", str(tmp_path)]  # ~300 kB
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     assert proc.stdout.readline().startswith(b"HalfCheetah-POMDP/")
     proc.stdout.close()
