@@ -24,6 +24,7 @@ import time
 import gymnasium as gym
 import numpy as np
 import torch as th
+from bench_history import steps_per_second  # the same stepping loop (run from benchmarks/)
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -58,14 +59,7 @@ def env_rate(task: str, steps: int) -> float:
     """Steps/s of the task with its history, random actions (no learner)."""
     env = HistoryObservation(gym.make(task), mode="partial")
     env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(steps)]
-    env.reset(seed=0)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = env.step(action)
-        if terminated or truncated:
-            env.reset()
-    return steps / (time.perf_counter() - start)
+    return steps_per_second(env, np.array([env.action_space.sample() for _ in range(steps)]))
 
 
 def bare_trpo(task: str, n_steps: int):

@@ -383,6 +383,21 @@ def _summary(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _add_playback_options(p: argparse.ArgumentParser, episodes: int, episodes_help: str) -> None:
+    """What ``grl eval`` and ``grl record`` share: the run, how many episodes, the view, seed."""
+    from guided_rl.experiments.loading import VIEWS
+
+    p.add_argument("run", help="run folder")
+    p.add_argument("--episodes", type=int, default=episodes, help=episodes_help)
+    p.add_argument(
+        "--view",
+        default="test",
+        choices=VIEWS,
+        help="test (default: partial, flag 0; full for the full regime), or full for diagnosis",
+    )
+    p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
+
+
 def _add_eval(sub) -> None:
     p = sub.add_parser(
         "eval",
@@ -392,15 +407,7 @@ def _add_eval(sub) -> None:
         "evaluations; print mean ± standard error of the task's metric (the discounted return "
         "for RockSample) and append the rows to RUN/grl_eval.csv.",
     )
-    p.add_argument("run", help="run folder")
-    p.add_argument("--episodes", type=int, default=20, help="episodes per policy (default 20)")
-    p.add_argument(
-        "--view",
-        default="test",
-        choices=("test", "full", "partial"),
-        help="test (default: partial, flag 0; full for the full regime), or full for diagnosis",
-    )
-    p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
+    _add_playback_options(p, episodes=20, episodes_help="episodes per policy (default 20)")
 
 
 def _eval(args: argparse.Namespace, argv: list[str]) -> int:
@@ -426,12 +433,9 @@ def _add_record(sub) -> None:
         "the frames show what the agent does not see (RockSample's rock qualities, "
         "LunarLander's blind band).",
     )
-    p.add_argument("run", help="run folder")
+    _add_playback_options(p, episodes=1, episodes_help="episodes (default 1)")
     p.add_argument("--out", required=True, help="file to write: .gif or .mp4")
-    p.add_argument("--episodes", type=int, default=1, help="episodes (default 1)")
-    p.add_argument("--view", default="test", choices=("test", "full", "partial"))
     p.add_argument("--stochastic", action="store_true", help="sample actions (default: mode)")
-    p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
     p.add_argument("--max-steps", type=int, default=1000, dest="max_steps")
     p.add_argument("--fps", type=float, help="frames per second (default: the task's)")
 

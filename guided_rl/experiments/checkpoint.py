@@ -124,7 +124,8 @@ class ReplayableEnv(gym.Wrapper):
             self.step(action)
 
 
-def _layers(env: gym.Env):
+def wrapper_layers(env: gym.Env):
+    """The wrappers of ``env``, outermost first (the bare env is not among them)."""
     while isinstance(env, gym.Wrapper):
         yield env
         env = env.env
@@ -147,7 +148,7 @@ def env_state(env: gym.Env) -> dict[str, Any]:
     from guided_rl.wrappers.history import HistoryObservation
 
     state: dict[str, Any] = {}
-    for layer in _layers(env):
+    for layer in wrapper_layers(env):
         if isinstance(layer, Monitor):
             state["monitor"] = {k: copy.deepcopy(getattr(layer, k)) for k in MONITOR_FIELDS}
         elif isinstance(layer, HistoryObservation):
@@ -165,7 +166,7 @@ def restore_env_state(env: gym.Env, state: dict[str, Any]) -> None:
 
     from guided_rl.wrappers.history import HistoryObservation
 
-    layers = list(_layers(env))
+    layers = list(wrapper_layers(env))
     # Innermost first: the replay rebuilds the task; the wrappers above then take their state.
     for layer in reversed(layers):
         if isinstance(layer, ReplayableEnv):

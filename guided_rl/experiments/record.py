@@ -54,8 +54,9 @@ def record_frames(
     deterministic: bool = True,
     seed: int | None = None,
     max_steps: int = 1000,
-) -> tuple[list[np.ndarray], list[float]]:
-    """Render ``episodes`` episodes of the run's policy; returns the frames and the returns."""
+) -> tuple[list[np.ndarray], list[float], float]:
+    """Render ``episodes`` episodes of the run's policy; returns the frames, the returns and the
+    task's own frame rate."""
     from guided_rl.experiments.evaluation import evaluation_seed, seed_policy_sampling
 
     if not isinstance(episodes, int) or episodes < 1:
@@ -82,9 +83,10 @@ def record_frames(
                 text = f"ep {episode} step {step} return {total:.1f} ({shown})"
                 frames.append(_caption(env.render(), text))
             returns.append(total)
+        fps = float(env.unwrapped.metadata.get("render_fps") or 30)
     finally:
         env.close()
-    return frames, returns
+    return frames, returns, fps
 
 
 def write_video(frames: list[np.ndarray], path: Path, fps: float) -> None:
@@ -103,10 +105,7 @@ def record(
     """Render episodes of ``run`` into ``out`` (``.gif``/``.mp4``); returns what was written."""
     path = Path(out)
     check_output(path)
-    frames, returns = record_frames(run, **options)
-    if fps is None:
-        probe = run.make_env("partial")
-        fps = float(probe.unwrapped.metadata.get("render_fps") or 30)
-        probe.close()
+    frames, returns, task_fps = record_frames(run, **options)
+    fps = task_fps if fps is None else fps
     write_video(frames, path, fps)
     return {"file": str(path), "frames": len(frames), "returns": returns, "fps": fps}

@@ -143,9 +143,10 @@ def make_task(
         ) from None
     if hide is None and noise is None:
         return env
+    from guided_rl.experiments.checkpoint import wrapper_layers
     from guided_rl.wrappers.partial import MaskedObservation, NoisyObservation, PartialObservation
 
-    if any(isinstance(layer, PartialObservation) for layer in _layers(env)) or task.startswith(
+    if any(isinstance(layer, PartialObservation) for layer in wrapper_layers(env)) or task.startswith(
         "guided_rl/"
     ):
         env.close()
@@ -162,8 +163,3 @@ def make_task(
         flag = f"--hide {hide}" if hide is not None else f"--noise {noise}"
         raise ValueError(f"{flag} on {task}: {err}") from None
 
-
-def _layers(env: gym.Env):
-    while isinstance(env, gym.Wrapper):
-        yield env
-        env = env.env
