@@ -46,7 +46,7 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         "--schedule-end",
         type=float,
         dest="schedule_end",
-        help="fraction of training where p_full reaches 0 (default 0.5)",
+        help="fraction of training where p_full reaches 0 (default 0.5; 2.0 ends at p_full 0.5)",
     )
     p.add_argument(
         "--hide",

@@ -121,6 +121,20 @@ def test_guided_p_full_reaches_zero_at_mid_training(tmp_path):
     )
 
 
+def test_schedule_end_above_one_leaves_full_samples_to_the_end(tmp_path):
+    # the original's budget accounting can stretch the schedule past the run (docs/results.md)
+    out = train(
+        tmp_path,
+        "g2",
+        "guided_rl/RockSample-4-4-v0",
+        "trpo",
+        steps=128 * 8,
+        extra=["--schedule-end", "2.0"],
+    )
+    progress = pd.read_csv(out / "progress.csv")
+    assert progress["p_full"].tolist() == pytest.approx([1 - k / 16 for k in range(8)])
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -136,7 +150,7 @@ def test_guided_p_full_reaches_zero_at_mid_training(tmp_path):
         ),
         (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "-5"], "steps"),
         (
-            ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--schedule-end", "1.5"],
+            ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--schedule-end", "0"],
             "schedule_end",
         ),
         (["--task", "guided_rl/RockSample-4-4-v0", "--algo", "sac"], "Box"),

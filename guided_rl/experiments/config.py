@@ -142,9 +142,15 @@ class TrainConfig:
                 f"unknown schedule {self.schedule!r}{_suggest(self.schedule, shapes)}; "
                 f"expected one of {shapes}"
             )
-        if not (isinstance(self.schedule_end, (int, float)) and 0 < self.schedule_end <= 1):
+        if not (
+            isinstance(self.schedule_end, (int, float))
+            and not isinstance(self.schedule_end, bool)
+            and math.isfinite(self.schedule_end)
+            and self.schedule_end > 0
+        ):
             raise ValueError(
-                f"schedule_end is a fraction of training in (0, 1], got {self.schedule_end!r}"
+                "schedule_end is where p_full reaches 0, as a positive fraction of training "
+                f"(above 1 it never does), got {self.schedule_end!r}"
             )
         if self.replay_mixing not in REPLAY_MIXINGS:
             raise ValueError(
