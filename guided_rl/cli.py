@@ -81,7 +81,9 @@ def _add_train(sub) -> None:
     p.add_argument("--config", help="JSON file with TrainConfig fields (flags override it)")
     p.add_argument("--task", help="task id, e.g. guided_rl/RockSample-4-4-v0 (see `grl tasks`)")
     p.add_argument("--algo", help="ppo, trpo, sac or copos")
-    p.add_argument("--regime", choices=None, help=f"one of {', '.join(REGIMES)} (default guided)")
+    p.add_argument(
+        "--regime", help=f"one of {', '.join(REGIMES)} (default guided; docs/methods.md)"
+    )
     p.add_argument("--steps", type=int, help="training budget in environment steps")
     p.add_argument("--seed", type=int, help="random seed (default 0)")
     p.add_argument("--schedule", help="p_full shape: linear (default), exponential, cosine")
@@ -181,7 +183,12 @@ def _add_sweep(sub) -> None:
         help="task id (repeatable); with --preset: only these of its tasks",
     )
     p.add_argument("--algo", action="append", dest="algos", help="algorithm (repeatable)")
-    p.add_argument("--regime", action="append", dest="regimes", help="regime (repeatable)")
+    p.add_argument(
+        "--regime",
+        action="append",
+        dest="regimes",
+        help="regime (repeatable); a method the preset has no cell of joins its partial cells",
+    )
     p.add_argument("--seeds", type=int, help="seeds per cell (preset default: the thesis's)")
     p.add_argument("--seed-start", type=int, default=0, dest="seed_start")
     p.add_argument("--steps", type=int, help="budget per run (without --preset; required then)")

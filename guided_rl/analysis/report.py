@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.analysis.plots import plot_tasks
-from guided_rl.analysis.runs import LAST_N, REGIMES, RunSet, load_runs, load_thesis_results
+from guided_rl.analysis.runs import LAST_N, RunSet, load_runs, load_thesis_results
 from guided_rl.analysis.stats import (
     N_BOOT,
     mean_se,
@@ -22,6 +22,7 @@ from guided_rl.analysis.stats import (
     stratified_iqm,
     stratified_probability_of_improvement,
 )
+from guided_rl.methods import BASELINE_METHOD, REGIMES
 
 __all__ = ["aggregate_frame", "build_report", "normalised_scores", "table_frame"]
 
@@ -157,22 +158,25 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
                 "normalisation": "minmax_per_task",
             }
         )
-    for algo in sorted(runs["algo"].unique()):
-        guided = runs[(runs["algo"] == algo) & (runs["regime"] == "guided")]
-        partial = runs[(runs["algo"] == algo) & (runs["regime"] == "partial")]
-        if guided.empty or partial.empty:
+    # Every method that trains for a partial test against the partial baseline ("which
+    # method, when"): guided>partial first, as in the thesis.
+    contenders = [r for r in REGIMES if r not in ("full", BASELINE_METHOD)]
+    for algo, regime in [(a, r) for a in sorted(runs["algo"].unique()) for r in contenders]:
+        method = runs[(runs["algo"] == algo) & (runs["regime"] == regime)]
+        partial = runs[(runs["algo"] == algo) & (runs["regime"] == BASELINE_METHOD)]
+        if method.empty or partial.empty:
             continue
         estimate, low, high, tasks = stratified_probability_of_improvement(
-            _by_task(guided), _by_task(partial), n_boot=n_boot, seed=seed
+            _by_task(method), _by_task(partial), n_boot=n_boot, seed=seed
         )
         if not tasks:
             continue
-        used = pd.concat([guided, partial])
+        used = pd.concat([method, partial])
         rows.append(
             {
                 "statistic": "probability_of_improvement",
                 "algorithm": algo.upper(),
-                "regime": "guided>partial",
+                "regime": f"{regime}>{BASELINE_METHOD}",
                 "estimate": estimate,
                 "ci_low": low,
                 "ci_high": high,
@@ -276,10 +280,11 @@ def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
             )
         lines.append("")
     lines += [
-        "### Probability of improvement, guided over partial",
+        "### Probability of improvement over partial",
         "",
         (
-            "P(X > Y) of a guided run X over a partial run Y of the same algorithm and task "
+            "P(X > Y) of a run X of a method (guided, asymmetric, ...) over a partial run Y of "
+            "the same algorithm and task "
             "(Mann-Whitney: each pair counts 1 if X > Y, 1/2 if tied), averaged over the tasks "
             "where both exist; 95% CI from a stratified bootstrap. 0.5 means no difference."
         ),
@@ -290,12 +295,13 @@ def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
         lines += ["No algorithm has both guided and partial runs on a common task.", ""]
     else:
         lines += [
-            "| Algorithm | P(guided > partial) | 95% CI | Tasks | Runs |",
-            "|---|---|---|---|---|",
+            "| Algorithm | P(X > Y) | Estimate | 95% CI | Tasks | Runs |",
+            "|---|---|---|---|---|---|",
         ]
         for r in poi.itertuples():
+            contender, baseline = r.regime.split(">")
             lines.append(
-                f"| {r.algorithm} | {r.estimate:.3f} | [{r.ci_low:.3f}, "
+                f"| {r.algorithm} | P({contender} > {baseline}) | {r.estimate:.3f} | [{r.ci_low:.3f}, "
                 f"{r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | {r.n_runs} |"
             )
         lines.append("")

@@ -28,6 +28,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from guided_rl.envs.registry import MUJOCO_TASKS, TASKS
+from guided_rl.methods import REGIMES, get_method
+
 __all__ = [
     "LAST_N",
     "MUJOCO_TASKS",
@@ -44,10 +47,7 @@ __all__ = [
 LAST_N = 40
 """Episodes in the thesis's table metric and learning curve (the last 40 training episodes)."""
 
-MUJOCO_TASKS = ("HalfCheetah", "Hopper", "InvertedDoublePendulum", "Reacher", "Swimmer", "Walker2d")
-"""The masked MuJoCo tasks, whose ``-POMDP`` suffix the thesis drops."""
 
-REGIMES = ("full", "partial", "guided")
 _LOG_FILES = ("episodes.csv", "progress.csv", "summary.json")
 _EPISODE_COLUMNS = ("step", "return", "discounted_return")
 _PROGRESS_COLUMNS = ("step", "entropy")
@@ -62,8 +62,11 @@ def thesis_task(task_id: str) -> str:
 
     ``guided_rl/RockSample-4-4-v0`` -> ``RockSample(4,4)``, ``guided_rl/Hopper-POMDP-v0`` ->
     ``Hopper``, ``guided_rl/LunarLander-POMDP-v0`` -> ``LunarLander-POMDP``. Ids of other
-    namespaces lose only a ``-v0`` suffix (``acme/Foo-v0`` -> ``acme/Foo``).
+    namespaces lose only a ``-v0`` suffix (``acme/Foo-v0`` -> ``acme/Foo``). The library's
+    tasks take their ``report_name`` from the registry (:mod:`guided_rl.envs.registry`).
     """
+    if task_id in TASKS:
+        return TASKS[task_id].report_name
     name = task_id.removeprefix("guided_rl/").removesuffix("-v0")
     base = name.removesuffix("-POMDP")
     if base in MUJOCO_TASKS:
@@ -78,14 +81,14 @@ def thesis_labels(task_id: str, algo: str, regime: str) -> tuple[str, str, str]:
     """``(task, algorithm, observability)`` in the thesis's naming.
 
     ``full`` -> observability ``full``, algorithm upper-case; ``partial`` -> ``partial``;
-    ``guided`` -> ``partial`` with algorithm ``<ALGO>-guided``. Noisy-LunarLander's partial and
-    guided runs are observability ``noisy``, as in the thesis's section 4.3.4.
+    ``guided`` -> ``partial`` with algorithm ``<ALGO>-guided``; the other methods likewise
+    (``PPO-asymmetric``, guided_rl/methods.py). Noisy-LunarLander's partial and guided runs are
+    observability ``noisy``, as in the thesis's section 4.3.4.
     """
-    if regime not in REGIMES:
-        raise ValueError(f"unknown regime {regime!r}; expected one of {', '.join(REGIMES)}")
+    method = get_method(regime)
     task = thesis_task(task_id)
-    algorithm = algo.upper() + ("-guided" if regime == "guided" else "")
-    observability = "full" if regime == "full" else "partial"
+    algorithm = algo.upper() + method.label
+    observability = method.test_view
     if task == "Noisy-LunarLander" and observability == "partial":
         observability = "noisy"
     return task, algorithm, observability

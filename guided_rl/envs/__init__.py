@@ -1,4 +1,5 @@
-"""The thesis's tasks, registered with Gymnasium under the ``guided_rl/`` namespace.
+"""The thesis's tasks, registered with Gymnasium under the ``guided_rl/`` namespace (the
+registry of every task, with its defaults and report name: :mod:`guided_rl.envs.registry`).
 
 Every task returns the **partial view** from ``reset``/``step`` (``gym.make(id)`` is the POMDP)
 and the full view of the same step in ``info["full_obs"]``. Keyword arguments a task does not
@@ -14,72 +15,17 @@ from typing import Any
 
 import gymnasium as gym
 
+from guided_rl.envs.registry import TASK_IDS, TASKS
 from guided_rl.suggest import did_you_mean
 
-__all__ = ["TASK_IDS", "make_task", "register_envs"]
-
-_MUJOCO_TASKS = (
-    "HalfCheetah",
-    "Hopper",
-    "InvertedDoublePendulum",
-    "Reacher",
-    "Swimmer",
-    "Walker2d",
-)
-
-TASK_IDS: tuple[str, ...] = (
-    "guided_rl/RockSample-4-4-v0",
-    "guided_rl/RockSample-5-7-v0",
-    "guided_rl/RockSample-v0",
-    "guided_rl/LunarLander-POMDP-v0",
-    "guided_rl/Noisy-LunarLander-v0",
-    *(f"guided_rl/{task}-POMDP-v0" for task in _MUJOCO_TASKS),
-)
-
-# Base time limits of the MuJoCo tasks (the same in v4 and v5; checked in the tests against
-# gymnasium's registry). Hard-coded so that registering does not need the MuJoCo specs.
-_MUJOCO_MAX_STEPS = {task: 50 if task == "Reacher" else 1000 for task in _MUJOCO_TASKS}
-
-
-def _registrations() -> dict[str, dict[str, Any]]:
-    regs: dict[str, dict[str, Any]] = {
-        "guided_rl/RockSample-4-4-v0": {
-            "entry_point": "guided_rl.envs.rocksample:RockSampleEnv",
-            "max_episode_steps": 100,
-            "kwargs": {"n": 4, "k": 4},
-        },
-        "guided_rl/RockSample-5-7-v0": {
-            "entry_point": "guided_rl.envs.rocksample:RockSampleEnv",
-            "max_episode_steps": 100,
-            "kwargs": {"n": 5, "k": 7},
-        },
-        "guided_rl/RockSample-v0": {
-            "entry_point": "guided_rl.envs.rocksample:RockSampleEnv",
-            "max_episode_steps": 100,
-        },
-        "guided_rl/LunarLander-POMDP-v0": {
-            "entry_point": "guided_rl.envs.lunar_lander:LunarLanderPOMDP",
-            "max_episode_steps": 1000,
-        },
-        "guided_rl/Noisy-LunarLander-v0": {
-            "entry_point": "guided_rl.envs.lunar_lander:NoisyLunarLander",
-            "max_episode_steps": 1000,
-        },
-    }
-    for task in _MUJOCO_TASKS:
-        regs[f"guided_rl/{task}-POMDP-v0"] = {
-            "entry_point": "guided_rl.envs.mujoco:make_mujoco_task",
-            "max_episode_steps": _MUJOCO_MAX_STEPS[task],
-            "kwargs": {"task": task},
-        }
-    return regs
+__all__ = ["TASKS", "TASK_IDS", "make_task", "register_envs"]
 
 
 def register_envs() -> None:
     """Register every guided_rl task with Gymnasium (idempotent: registered ids are skipped)."""
-    for env_id, reg in _registrations().items():
+    for env_id, task in TASKS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, **reg)
+            gym.register(id=env_id, **task.registration())
 
 
 def make_task(task_id: str, **kwargs: Any) -> gym.Env:

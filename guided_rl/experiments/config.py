@@ -9,9 +9,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from guided_rl.methods import REGIMES, get_method  # noqa: F401  (REGIMES: re-exported)
 from guided_rl.suggest import did_you_mean
 
-REGIMES = ("full", "partial", "guided")
 REPLAY_MIXINGS = ("step", "sample")
 #: how a time-limit cut enters the value targets: SB3 bootstraps it; OpenAI baselines (the
 #: thesis's code) treats it as terminal
@@ -101,11 +101,7 @@ class TrainConfig:
                 f"unknown algorithm {self.algo!r}{_suggest(self.algo, ALGORITHMS)}; "
                 f"expected one of {sorted(ALGORITHMS)}"
             )
-        if self.regime not in REGIMES:
-            raise ValueError(
-                f"unknown regime {self.regime!r}{_suggest(self.regime, REGIMES)}; "
-                f"expected one of {REGIMES}"
-            )
+        get_method(self.regime)
         for name in (
             "steps",
             "n_envs",

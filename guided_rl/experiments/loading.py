@@ -55,7 +55,9 @@ class LoadedRun:
         if view not in VIEWS:
             raise ValueError(f"unknown view {view!r}; choose one of {', '.join(VIEWS)}")
         if view == "test":
-            view = "full" if self.config.regime == "full" else "partial"
+            from guided_rl.methods import get_method
+
+            view = get_method(self.config.regime).test_view
         return make_env(self.config, view, render_mode=render_mode)
 
     @property

@@ -6,6 +6,7 @@ live in ``guided_rl/data/thesis_results.csv``; ``grl report`` prints them next t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -13,6 +14,7 @@ from typing import Any
 from guided_rl.envs.mujoco import MUJOCO_TASKS as MUJOCO
 from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.tasks import task_defaults
+from guided_rl.methods import BASELINE_METHOD, get_method
 from guided_rl.suggest import did_you_mean
 
 # Reproductions run COPOS in safe mode: faithful mode reproduces the original's irreversible
@@ -77,10 +79,11 @@ class Preset:
         if not (math.isfinite(steps_scale) and steps_scale > 0):
             raise ValueError(f"--steps-scale must be a positive number, got {steps_scale}")
         configs = []
+        cells = self.cells_with(regimes or [])
         for task, budget in self.budgets.items():
             if tasks and task not in tasks and short_name(task) not in tasks:
                 continue
-            for cell in self.cells:
+            for cell in cells:
                 if (algos and cell.algo not in algos) or (regimes and cell.regime not in regimes):
                     continue
                 cell_fields = cell.run_fields(task, overrides.get("n_envs"))
@@ -113,6 +116,23 @@ class Preset:
         if not configs:
             raise ValueError(f"the filters select no run of preset {self.name!r}")
         return configs
+
+
+    def cells_with(self, regimes: list[str]) -> tuple[Cell, ...]:
+        """The preset's cells, plus one per partial cell for every method in ``regimes`` the
+        preset has no cell of (``--regime asymmetric``): a method beyond the thesis runs on the
+        thesis's tasks, budgets and hyperparameters, next to the partial baseline."""
+        for regime in regimes:
+            get_method(regime)
+        present = {cell.regime for cell in self.cells}
+        extra = [
+            dataclasses.replace(cell, regime=regime)
+            for regime in dict.fromkeys(regimes)
+            if regime not in present
+            for cell in self.cells
+            if cell.regime == BASELINE_METHOD
+        ]
+        return (*self.cells, *extra)
 
 
 def short_name(task: str) -> str:

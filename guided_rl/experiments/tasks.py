@@ -1,54 +1,31 @@
-"""What the experiments need to know about a task: batch size family and history defaults."""
+"""What the experiments need to know about a task: its defaults (read from the registry,
+:mod:`guided_rl.envs.registry`), its id and options checked with errors that name them."""
 
 from __future__ import annotations
 
 import importlib
 import inspect
 import re
-from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
 
 import guided_rl  # noqa: F401  (registers the tasks)
-from guided_rl.envs.mujoco import MUJOCO_TASKS
+from guided_rl.envs.registry import GENERIC_DEFAULTS, TASKS, TaskDefaults
 from guided_rl.suggest import did_you_mean
 
-
-@dataclass(frozen=True)
-class TaskDefaults:
-    """Per-task defaults of the thesis (section 4.2, appendix A)."""
-
-    on_policy_batch: int
-    """Timesteps per batch of COPOS/TRPO (table A.1/A.4)."""
-    history_length: int = 5
-    include_flag: bool = True
-    include_prev_action: bool = True
-    metric: str = "return"
-    """What the thesis reports: ``return`` or ``discounted_return`` (RockSample)."""
-
-
-_ROCKSAMPLE = TaskDefaults(5000, metric="discounted_return")
-_LUNAR = TaskDefaults(5000)
-_MUJOCO = TaskDefaults(2000)
-_OTHER = TaskDefaults(2048)
-
-TASK_DEFAULTS: dict[str, TaskDefaults] = {
-    "guided_rl/RockSample-4-4-v0": _ROCKSAMPLE,
-    "guided_rl/RockSample-5-7-v0": _ROCKSAMPLE,
-    "guided_rl/RockSample-v0": _ROCKSAMPLE,
-    "guided_rl/LunarLander-POMDP-v0": _LUNAR,
-    # The thesis feeds Noisy-LunarLander a single view, no flag, no previous action (§4.1.1).
-    "guided_rl/Noisy-LunarLander-v0": TaskDefaults(
-        5000, history_length=1, include_flag=False, include_prev_action=False
-    ),
-    **{f"guided_rl/{name}-POMDP-v0": _MUJOCO for name in MUJOCO_TASKS},
-}
+TASK_DEFAULTS: dict[str, TaskDefaults] = {task.id: task.defaults for task in TASKS.values()}
 
 
 def task_defaults(task: str) -> TaskDefaults:
-    """Defaults for ``task``; user-registered tasks get generic ones (batch 2048, 5 frames)."""
-    return TASK_DEFAULTS.get(task, _OTHER)
+    """Defaults for ``task`` (:mod:`guided_rl.envs.registry`); a task that is not in the
+    registry gets :data:`~guided_rl.envs.registry.GENERIC_DEFAULTS` (batch 2048, 5 frames)."""
+    return TASK_DEFAULTS.get(task, GENERIC_DEFAULTS)
+
+
+def registered(task: str) -> bool:
+    """Whether ``task`` is in the library's registry (else its defaults are the generic ones)."""
+    return task in TASKS
 
 
 def check_task_id(task: str) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import importlib.util
 import io
 import json
@@ -26,6 +27,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from guided_rl.algos.asymmetric import asymmetric_policy
 from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_kwargs, baseline_style
 from guided_rl.experiments.checkpoint import (
     CHECKPOINT_NAME,
@@ -40,10 +42,12 @@ from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.evaluation import PeriodicEvaluation
 from guided_rl.experiments.lock import RunLock
 from guided_rl.experiments.logging import RunLogger, last40
-from guided_rl.experiments.tasks import make_task, task_defaults
+from guided_rl.experiments.tasks import make_task, registered, task_defaults
 from guided_rl.guidance.buffer import GuidedReplayBuffer
 from guided_rl.guidance.callback import GuidanceCallback
 from guided_rl.guidance.schedules import make_schedule
+from guided_rl.methods import Method, get_method
+from guided_rl.wrappers.critic import CriticObservation
 from guided_rl.wrappers.finite import FiniteCheck
 from guided_rl.wrappers.history import HistoryObservation
 from guided_rl.wrappers.vector import SharedInfoVecEnv
@@ -81,9 +85,14 @@ def make_env(
     mode: str,
     record_transitions: bool = False,
     render_mode: str | None = None,
+    training: bool = False,
 ) -> gym.Env:
     """The task wrapped in its history of frames, emitting ``mode`` (``"partial"`` at test time);
-    ``render_mode`` is passed to the task (``"rgb_array"`` for ``grl record``)."""
+    ``render_mode`` is passed to the task (``"rgb_array"`` for ``grl record``).
+
+    For an asymmetric method the observation carries the critic's part too
+    (:class:`~guided_rl.wrappers.critic.CriticObservation`), filled only when ``training``:
+    evaluation and playback envs get zeros there."""
     options = dict(config.env_kwargs)
     if render_mode is not None:
         options["render_mode"] = render_mode
@@ -94,12 +103,29 @@ def make_env(
     env = HistoryObservation(
         env, mode=mode, record_transitions=record_transitions, **history_options(config)
     )
+    extra = critic_extra(get_method(config.regime))
+    if extra is not None:
+        env = CriticObservation(env, extra, hidden=not training)
     return Monitor(env)
+
+
+def critic_extra(method: Method) -> str | None:
+    """What :class:`CriticObservation` appends for ``method`` (``None``: nothing)."""
+    return {"actor": None, "full_history": "full_history", "history_and_state": "full_view"}[
+        method.critic
+    ]
+
+
+def critic_slices(method: Method, obs_size: int, actor_size: int):
+    """``(actor_input, critic_input)`` of an asymmetric policy on ``[history | extra]``."""
+    if method.critic == "full_history":
+        return (0, actor_size), (actor_size, obs_size)
+    return (0, actor_size), (0, obs_size)  # the partial history and the full view
 
 
 def make_test_env(config: TrainConfig) -> gym.Env:
     """The evaluation env: partial view, flag 0 (full view only for the ``full`` regime)."""
-    return make_env(config, "full" if config.regime == "full" else "partial")
+    return make_env(config, get_method(config.regime).test_view)
 
 
 def _jsonable(value: Any) -> Any:
@@ -139,7 +165,7 @@ def check_runnable(config: TrainConfig) -> None:
     env = make_task(config.task, config.env_kwargs, config.hide, config.noise)
     try:
         _algorithm(config, env.action_space)
-        if config.regime != "partial":
+        if get_method(config.regime).needs_full_view:
             _, info = env.reset(seed=config.seed)
             if "full_obs" not in info:
                 raise ValueError(
@@ -154,18 +180,28 @@ def check_runnable(config: TrainConfig) -> None:
 def build(config: TrainConfig):
     """Build the vectorized env, the model and the callbacks of a run (no training)."""
     spec = ALGORITHMS[config.algo]
-    guided = config.regime == "guided"
-    env_mode = {"full": "full", "partial": "partial", "guided": "partial"}[config.regime]
+    method = get_method(config.regime)
+    guided = method.guided
     record = guided and not spec.on_policy
 
     def factory():
-        return make_env(config, env_mode, record_transitions=record)
+        return make_env(config, method.train_view, record_transitions=record, training=True)
 
     venv = SharedInfoVecEnv([factory] * config.n_envs)
     if config.truncation == "terminal":
         venv = TruncationAsTermination(venv)
     venv.seed(config.seed)
     cls, kwargs = _algorithm(config, venv.action_space)
+    policy = "MlpPolicy"
+    if method.asymmetric:
+        policy = asymmetric_policy(cls)
+        actor_size = venv.get_attr("actor_size")[0]
+        actor, critic = critic_slices(method, venv.observation_space.shape[0], actor_size)
+        kwargs["policy_kwargs"] = {
+            **kwargs.get("policy_kwargs", {}),
+            "actor_input": actor,
+            "critic_input": critic,
+        }
     if record:
         kwargs["replay_buffer_class"] = GuidedReplayBuffer
         kwargs["replay_buffer_kwargs"] = {
@@ -175,7 +211,7 @@ def build(config: TrainConfig):
     with warnings.catch_warnings():
         # The thesis's batch 5000 is no multiple of its critic minibatch 64: that is intended.
         warnings.filterwarnings("ignore", message="You have specified a mini-batch size")
-        model = cls("MlpPolicy", venv, seed=config.seed, device="cpu", verbose=0, **kwargs)
+        model = cls(policy, venv, seed=config.seed, device="cpu", verbose=0, **kwargs)
 
     guidance = None
     if guided:
@@ -187,7 +223,7 @@ def build(config: TrainConfig):
         guidance = GuidanceCallback(schedule)
         p_full = lambda: guidance.p_full  # noqa: E731
     else:
-        constant = 1.0 if config.regime == "full" else 0.0
+        constant = 1.0 if method.actor == "full" else 0.0
         p_full = lambda: constant  # noqa: E731
     return venv, model, guidance, p_full, kwargs
 
@@ -393,6 +429,9 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
             "copos_mode": getattr(model, "mode", None),
             "algorithm_class": f"{type(model).__module__}:{type(model).__qualname__}",
             "baseline_style": baseline_style(config.algo, config.algo_kwargs),
+            # a task outside the registry trains on generic defaults: say so in the record
+            "task_defaults": "registry" if registered(config.task) else "generic",
+            "method": dataclasses.asdict(get_method(config.regime)),
         }
         (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
 

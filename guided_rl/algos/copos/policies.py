@@ -127,6 +127,9 @@ class CompatiblePolicy(BasePolicy):
         copos_reference pitfall 14)
     :param optimizer_kwargs: Keyword arguments of the optimizer, default ``{"eps": 1e-8}`` (§0.5)
     :param normalize_images: Unused (kept for the SB3 signature); images are not supported specially
+    :param actor_input: ``(start, stop)``: the part of the (filtered) observation the policy
+        reads; ``None``: all of it. Asymmetric methods (docs/methods.md) set it.
+    :param critic_input: ``(start, stop)``: the part the value function reads; ``None``: all.
     """
 
     def __init__(
@@ -145,6 +148,8 @@ class CompatiblePolicy(BasePolicy):
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = False,
+        actor_input: tuple[int, int] | None = None,
+        critic_input: tuple[int, int] | None = None,
     ):
         if use_sde:
             raise ValueError("COPOS / CompatiblePolicy does not support gSDE: use_sde must be False")
@@ -179,6 +184,8 @@ class CompatiblePolicy(BasePolicy):
         self.clip_obs = float(clip_obs)
         self.use_sde = False
         self.discrete = isinstance(action_space, spaces.Discrete)
+        self.actor_input = None if actor_input is None else tuple(actor_input)
+        self.critic_input = None if critic_input is None else tuple(critic_input)
         self._build(lr_schedule)
 
     # ------------------------------------------------------------------ construction
@@ -193,8 +200,8 @@ class CompatiblePolicy(BasePolicy):
         self.register_buffer("obs_count", th.tensor(1e-2, dtype=th.float64))
 
         # β: the feature network φ_β(s) (registered first: flat order [β, θ])
-        self.pi_features = _mlp(obs_dim, self.net_arch["pi"], self.activation_fn)
-        self.features_dim = self.net_arch["pi"][-1] if self.net_arch["pi"] else obs_dim
+        self.pi_features, pi_in = self._input_mlp("actor_input", self.actor_input, "pi")
+        self.features_dim = self.net_arch["pi"][-1] if self.net_arch["pi"] else pi_in
         d = self.features_dim
         # θ: the log-linear head
         self.head = nn.Module()
@@ -213,8 +220,8 @@ class CompatiblePolicy(BasePolicy):
             self.head.prec = nn.Parameter(prec)
             self.head.ktprec = nn.Parameter((0.5 / d) * prec.expand(d, act_dim).clone())  # §2
         # Value function: separate network, normc(1.0) everywhere, linear output (§2)
-        self.vf_features = _mlp(obs_dim, self.net_arch["vf"], self.activation_fn)
-        vf_dim = self.net_arch["vf"][-1] if self.net_arch["vf"] else obs_dim
+        self.vf_features, vf_in = self._input_mlp("critic_input", self.critic_input, "vf")
+        vf_dim = self.net_arch["vf"][-1] if self.net_arch["vf"] else vf_in
         self.value_net = nn.Linear(vf_dim, 1)
         normc_(self.value_net.weight, 1.0)
         nn.init.zeros_(self.value_net.bias)
@@ -222,6 +229,18 @@ class CompatiblePolicy(BasePolicy):
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.value_params(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
+
+    def _input_mlp(
+        self, name: str, part: tuple[int, int] | None, arch: str
+    ) -> tuple[nn.Module, int]:
+        """The hidden layers of one network, reading ``part`` of the input (all of it: None)."""
+        if part is None:
+            return _mlp(self.obs_dim, self.net_arch[arch], self.activation_fn), self.obs_dim
+        from guided_rl.algos.asymmetric import Take, check_slice
+
+        start, stop = check_slice(name, part, self.obs_dim)
+        layers = _mlp(stop - start, self.net_arch[arch], self.activation_fn)
+        return nn.Sequential(Take(start, stop), *layers), stop - start
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -237,6 +256,8 @@ class CompatiblePolicy(BasePolicy):
                 lr_schedule=self._dummy_schedule,
                 optimizer_class=self.optimizer_class,
                 optimizer_kwargs=self.optimizer_kwargs,
+                actor_input=self.actor_input,
+                critic_input=self.critic_input,
             )
         )
         return data

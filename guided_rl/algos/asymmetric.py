@@ -1,0 +1,145 @@
+"""Policies whose actor and critic read different parts of one observation (docs/methods.md).
+
+An asymmetric method's environments emit ``[actor observation | critic extra]``
+(:class:`guided_rl.wrappers.critic.CriticObservation`). The policies here cut that vector:
+the actor reads ``obs[actor_input[0]:actor_input[1]]``, the critic (value function or
+Q-networks) ``obs[critic_input[0]:critic_input[1]]``. The algorithms stay unaware of it: PPO,
+TRPO and COPOS compute their advantages from the critic's values as always, SAC its targets.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtractor
+from stable_baselines3.sac.policies import SACPolicy
+from torch import nn
+
+Slice = tuple[int, int]
+
+
+def check_slice(name: str, part: Any, size: int) -> Slice:
+    """``part`` as a ``(start, stop)`` tuple inside an observation of ``size``."""
+    try:
+        start, stop = (int(v) for v in part)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a (start, stop) pair, got {part!r}") from None
+    if not 0 <= start < stop <= size:
+        raise ValueError(f"{name} {(start, stop)} does not lie inside an observation of {size}")
+    return start, stop
+
+
+class Take(nn.Module):
+    """``x[..., start:stop]``: the part of a flat observation (or feature vector) one net reads."""
+
+    def __init__(self, start: int, stop: int):
+        super().__init__()
+        self.start, self.stop = int(start), int(stop)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return x[..., self.start : self.stop]
+
+    def extra_repr(self) -> str:
+        return f"start={self.start}, stop={self.stop}"
+
+
+class TakeExtractor(BaseFeaturesExtractor):
+    """A features extractor that flattens the observation and keeps ``[start:stop]``."""
+
+    def __init__(self, observation_space: spaces.Box, start: int, stop: int):
+        super().__init__(observation_space, int(stop) - int(start))
+        self.take = Take(start, stop)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return self.take(observations.flatten(1))
+
+
+class AsymmetricActorCriticPolicy(ActorCriticPolicy):
+    """SB3's ``MlpPolicy`` (PPO, TRPO) with the actor and the value net on their own parts.
+
+    The features extractor (``Flatten``, or the baselines style's running observation filter)
+    still sees the whole observation; its output is cut before the two MLPs.
+
+    Args:
+        actor_input: ``(start, stop)`` of the features the policy net reads.
+        critic_input: ``(start, stop)`` of the features the value net reads.
+        *args, **kwargs: as :class:`stable_baselines3.common.policies.ActorCriticPolicy`.
+    """
+
+    def __init__(self, *args: Any, actor_input: Slice, critic_input: Slice, **kwargs: Any):
+        self.actor_input = tuple(actor_input)
+        self.critic_input = tuple(critic_input)
+        super().__init__(*args, **kwargs)
+
+    def _build_mlp_extractor(self) -> None:
+        actor = check_slice("actor_input", self.actor_input, self.features_dim)
+        critic = check_slice("critic_input", self.critic_input, self.features_dim)
+        if isinstance(self.net_arch, list) and self.net_arch:
+            raise ValueError(
+                "an asymmetric policy cannot share layers between actor and critic: give "
+                "net_arch as dict(pi=[...], vf=[...])"
+            )
+        options = dict(net_arch=self.net_arch, activation_fn=self.activation_fn, device=self.device)
+        pi = MlpExtractor(actor[1] - actor[0], **options)
+        vf = MlpExtractor(critic[1] - critic[0], **options)
+        pi.policy_net = nn.Sequential(Take(*actor), pi.policy_net)
+        pi.value_net = nn.Sequential(Take(*critic), vf.value_net)
+        pi.latent_dim_vf = vf.latent_dim_vf
+        self.mlp_extractor = pi
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(actor_input=self.actor_input, critic_input=self.critic_input)
+        return data
+
+
+class AsymmetricSACPolicy(SACPolicy):
+    """SB3's SAC ``MlpPolicy`` with the actor and the Q-networks on their own parts.
+
+    Args:
+        actor_input, critic_input: ``(start, stop)`` of the observation each reads.
+        *args, **kwargs: as :class:`stable_baselines3.sac.policies.SACPolicy`.
+    """
+
+    def __init__(self, *args: Any, actor_input: Slice, critic_input: Slice, **kwargs: Any):
+        self.actor_input = tuple(actor_input)
+        self.critic_input = tuple(critic_input)
+        if kwargs.get("share_features_extractor"):
+            raise ValueError("an asymmetric SAC cannot share the features extractor")
+        super().__init__(*args, **kwargs)
+
+    def _part(self, name: str, part: Slice) -> TakeExtractor:
+        size = int(spaces.flatdim(self.observation_space))
+        return TakeExtractor(self.observation_space, *check_slice(name, part, size))
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None):
+        return super().make_actor(features_extractor or self._part("actor_input", self.actor_input))
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None):
+        return super().make_critic(
+            features_extractor or self._part("critic_input", self.critic_input)
+        )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(actor_input=self.actor_input, critic_input=self.critic_input)
+        return data
+
+
+def asymmetric_policy(algorithm_class: type) -> type | str:
+    """The policy (class, or ``"MlpPolicy"`` where the algorithm's own takes the slices) that an
+    asymmetric method uses with ``algorithm_class``."""
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+    from guided_rl.algos.copos import COPOS
+
+    if issubclass(algorithm_class, COPOS):
+        return "MlpPolicy"  # CompatiblePolicy takes actor_input / critic_input itself
+    if issubclass(algorithm_class, OffPolicyAlgorithm):
+        if algorithm_class.policy_aliases.get("MlpPolicy") is not SACPolicy:
+            raise ValueError(f"no asymmetric policy for {algorithm_class.__name__}")
+        return AsymmetricSACPolicy
+    return AsymmetricActorCriticPolicy

@@ -1,0 +1,104 @@
+"""The critic's privileged input, appended to the actor's observation (docs/methods.md).
+
+:class:`CriticObservation` wraps a :class:`~guided_rl.wrappers.history.HistoryObservation` and
+emits ``[actor observation | extra]``, where ``extra`` is what an asymmetric critic reads
+besides (or instead of) the actor's observation:
+
+- ``"full_history"``: the full rendering of the history (flags 1, every view full);
+- ``"full_view"``: the full view of the current step only (the newest full frame's view).
+
+With ``hidden=True`` (test environments) the extra part is zeros: a test episode carries no
+privileged value in any dimension, whatever the policy reads. Which part the actor and the
+critic read is the policy's business (:mod:`guided_rl.algos.asymmetric`).
+
+The wrapper keeps no state of its own: the extra part is rendered from the history's, so a
+checkpoint of the history wrapper restores it too.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from guided_rl.wrappers.history import HistoryObservation
+
+Extra = Literal["full_history", "full_view"]
+EXTRAS: tuple[str, ...] = ("full_history", "full_view")
+
+
+class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Emit ``[history observation | critic extra]`` (see the module docstring).
+
+    Args:
+        env: a :class:`HistoryObservation` (directly: the extra is rendered from its state).
+        extra: ``"full_history"`` or ``"full_view"``.
+        hidden: write zeros instead of the extra (test time).
+
+    Attributes:
+        actor_size: the length of the history part (the first ``actor_size`` entries).
+    """
+
+    def __init__(self, env: HistoryObservation, extra: Extra, hidden: bool = False):
+        gym.utils.RecordConstructorArgs.__init__(self, extra=extra, hidden=hidden)
+        if not isinstance(env, HistoryObservation):
+            raise TypeError(f"CriticObservation wraps a HistoryObservation, got {type(env).__name__}")
+        if extra not in EXTRAS:
+            raise ValueError(f"unknown critic extra {extra!r}; expected one of {EXTRAS}")
+        gym.Wrapper.__init__(self, env)
+        self.history = env
+        self.extra = extra
+        self.hidden = bool(hidden)
+        space = env.observation_space
+        self.actor_size = int(space.shape[0])
+        low, high = self._render(space.low), self._render(space.high)
+        self.observation_space = spaces.Box(
+            low=np.concatenate([space.low, np.minimum(low, 0.0)]),
+            high=np.concatenate([space.high, np.maximum(high, 0.0)]),
+            dtype=np.float32,
+        )
+        self.extra_size = int(low.shape[0])
+
+    # ------------------------------------------------------------------ rendering
+    def _render(self, full_history: np.ndarray) -> np.ndarray:
+        """The extra part for a full history (flat), before hiding."""
+        full_history = np.asarray(full_history, np.float32)
+        if self.extra == "full_history":
+            return full_history
+        return self.history.split_frames(full_history)[1][0].astype(np.float32)
+
+    def _extra(self) -> np.ndarray:
+        full = self.history._histories["full"].ravel()
+        if self.hidden:
+            return np.zeros(self.extra_size, np.float32)
+        return self._render(full)
+
+    def _with_extra(self, obs: np.ndarray, full_history: np.ndarray | None = None) -> np.ndarray:
+        if full_history is None or self.hidden:
+            extra = self._extra()
+        else:
+            extra = self._render(full_history)
+        return np.concatenate([np.asarray(obs, np.float32), extra])
+
+    # ------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        return self._with_extra(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        transition = info.get("grl_transition")
+        if transition is not None:
+            # What a guided replay buffer stores must have the critic's part too.
+            before, after = transition["obs_full"], transition["next_full"]
+            for key in ("obs_full", "obs_partial"):
+                transition[key] = self._with_extra(transition[key], before)
+            for key in ("next_full", "next_partial"):
+                transition[key] = self._with_extra(transition[key], after)
+        return self._with_extra(obs), reward, terminated, truncated, info
+
+    def render_observation(self, mode: Literal["full", "partial"] | None = None) -> np.ndarray:
+        """:meth:`HistoryObservation.render_observation` with the extra part appended."""
+        return self._with_extra(self.history.render_observation(mode))

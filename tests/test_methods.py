@@ -1,0 +1,192 @@
+"""The methods registry and the asymmetric critics (docs/methods.md).
+
+Each test would fail if a critic silently read the actor's (partial) view, if a privileged
+value reached a test episode, or if a run's recorded regime were not what it trained."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch as th
+
+from guided_rl.analysis.report import aggregate_frame
+from guided_rl.analysis.runs import load_runs, thesis_labels
+from guided_rl.cli import main
+from guided_rl.experiments.config import TrainConfig
+from guided_rl.experiments.tasks import make_task
+from guided_rl.experiments.train import build, make_env, make_test_env
+from guided_rl.methods import METHODS, REGIMES, get_method
+
+ROCK = "guided_rl/RockSample-4-4-v0"
+HOPPER = "guided_rl/Hopper-POMDP-v0"
+ASYMMETRIC = [name for name, m in METHODS.items() if m.asymmetric]
+SMALL = {
+    "ppo": {"n_steps": 64, "batch_size": 32, "n_epochs": 1},
+    "trpo": {"n_steps": 64},
+    "copos": {"n_steps": 64},
+    "sac": {
+        "learning_starts": 32,
+        "batch_size": 16,
+        "buffer_size": 2000,
+        "policy_kwargs": {"net_arch": [16, 16]},
+    },
+}
+
+
+def config(algo, regime, task=None, **fields):
+    task = task or (HOPPER if algo == "sac" else ROCK)
+    return TrainConfig(
+        task=task, algo=algo, regime=regime, steps=256, n_envs=2, algo_kwargs=SMALL[algo], **fields
+    )
+
+
+def test_every_regime_is_a_registered_method_and_typos_are_named():
+    assert REGIMES[:3] == ("full", "partial", "guided")
+    for name in REGIMES:
+        TrainConfig(task=ROCK, algo="trpo", regime=name, steps=100)
+    with pytest.raises(ValueError, match="did you mean 'asymmetric'"):
+        get_method("asymmetirc")
+
+
+@pytest.mark.parametrize("regime", ASYMMETRIC)
+def test_training_envs_append_the_critics_part_and_test_envs_hide_it(regime):
+    cfg = config("trpo", regime)
+    train_env, test_env = make_env(cfg, "partial", training=True), make_test_env(cfg)
+    task = make_task(ROCK, {})
+    obs, info = train_env.reset(seed=3)
+    hidden, _ = test_env.reset(seed=3)
+    _, raw = task.reset(seed=3)
+    for _ in range(12):
+        actor_size = train_env.get_wrapper_attr("actor_size")
+        actor, extra = obs[:actor_size], obs[actor_size:]
+        np.testing.assert_array_equal(actor, info["partial_obs"])
+        if METHODS[regime].critic == "full_history":
+            np.testing.assert_array_equal(extra, info["full_obs"])
+        else:  # the full view of this step, exactly what the task gives
+            np.testing.assert_array_equal(extra, np.asarray(raw["full_obs"], np.float32))
+        assert extra.any(), "the critic's part must hold the full view"
+        np.testing.assert_array_equal(hidden[:actor_size], actor)
+        assert not hidden[actor_size:].any(), "a test episode must carry no privileged value"
+        action = train_env.action_space.sample()
+        obs, _, term, trunc, info = train_env.step(action)
+        hidden, *_ = test_env.step(action)
+        *_, raw = task.step(action)
+        if term or trunc:
+            break
+
+
+def _value_and_action(model, obs):
+    obs_t = th.as_tensor(obs[None])
+    policy = model.policy
+    if hasattr(policy, "critic") and hasattr(policy, "actor") and hasattr(policy.actor, "mu"):
+        action = policy.actor(obs_t, deterministic=True)
+        fixed = th.zeros_like(action)  # Q at one action: what the critic reads of the state
+        value = policy.critic(obs_t, fixed)[0]
+        return value.detach().numpy(), action.detach().numpy()
+    dist = policy.get_distribution(obs_t).distribution
+    params = dist.logits if hasattr(dist, "logits") else dist.mean
+    return policy.predict_values(obs_t).detach().numpy(), params.detach().numpy()
+
+
+@pytest.mark.parametrize("algo", ["ppo", "trpo", "copos", "sac"])
+@pytest.mark.parametrize("regime", ASYMMETRIC)
+def test_the_critic_reads_the_privileged_part_and_the_actor_does_not(algo, regime):
+    venv, model, *_ = build(config(algo, regime))
+    actor_size = venv.get_attr("actor_size")[0]
+    obs = venv.reset()[0]
+    rng = np.random.default_rng(0)
+    value, action = _value_and_action(model, obs)
+
+    privileged = obs.copy()
+    privileged[actor_size:] += rng.normal(size=obs.size - actor_size).astype(np.float32)
+    value2, action2 = _value_and_action(model, privileged)
+    np.testing.assert_array_equal(action2, action)  # the actor never reads the critic's part
+    assert not np.allclose(value2, value), "the critic must read the privileged part"
+
+    observed = obs.copy()
+    observed[:actor_size] += rng.normal(size=actor_size).astype(np.float32)
+    value3, action3 = _value_and_action(model, observed)
+    assert not np.allclose(action3, action)
+    if METHODS[regime].critic == "full_history":  # reads the full history only
+        np.testing.assert_array_equal(value3, value)
+    else:  # the unbiased critic reads the partial history too
+        assert not np.allclose(value3, value)
+    venv.close()
+
+
+@pytest.mark.parametrize("algo", ["trpo", "sac"])
+def test_guided_asymmetric_mixes_the_actors_samples_only(tmp_path, algo):
+    """After p_full reached 0, the actor's samples are partial (flag 0) while the critic's part
+    is the full history (flag 1) in every sample the algorithm learns from."""
+    out = tmp_path / algo
+    steps = 2 * 64 * 4 if algo == "trpo" else 400
+    argv = [
+        "train", "--task", HOPPER if algo == "sac" else ROCK, "--algo", algo,
+        "--regime", "guided-asymmetric", "--steps", str(steps), "--n-envs", "2",
+        "--schedule-end", "0.25", "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    for key, value in SMALL[algo].items():
+        argv += ["--set", f"{key}={json.dumps(value)}"]
+    assert main(argv) == 0
+    assert json.loads((out / "config.json").read_text())["regime"] == "guided-asymmetric"
+    import guided_rl
+
+    run = guided_rl.load(out)
+    env = run.make_env()
+    history = env.get_wrapper_attr("history")
+    frame, actor_size = history.frame_size, env.get_wrapper_attr("actor_size")
+    if algo == "trpo":
+        # The last iteration's batch (p_full = 0): rebuild the run and look at its samples.
+        progress = pd.read_csv(out / "progress.csv")
+        assert progress["p_full"].iloc[-1] == 0 and progress["p_full"].iloc[0] == 1
+        venv, model, guidance, *_ = build(run.config)
+        model.learn(64 * 2 * 3, callback=guidance)
+        obs = model.rollout_buffer.observations.reshape(-1, actor_size * 2)
+    else:
+        venv, model, guidance, *_ = build(run.config)
+        model.learn(300, callback=guidance)
+        size = model.replay_buffer.size()
+        obs = model.replay_buffer.observations[:size].reshape(-1, actor_size * 2)
+    actor_flags = obs[:, :actor_size:frame]
+    critic_flags = obs[:, actor_size::frame]
+    assert (critic_flags[:, 0] == 1).all(), "the critic always reads the full history"
+    assert (actor_flags[:, 0] == 0).any(), "the actor trains on partial samples"
+    if algo == "trpo":
+        assert (actor_flags[:, 0] == 0).all()
+    else:
+        assert (actor_flags[:, 0] == 1).any(), "early SAC transitions are full"
+    venv.close()
+
+
+def test_reports_name_the_methods_and_compare_each_with_partial(tmp_path):
+    assert thesis_labels(ROCK, "ppo", "asymmetric") == ("RockSample(4,4)", "PPO-asymmetric", "partial")
+    assert thesis_labels(ROCK, "trpo", "full")[1:] == ("TRPO", "full")
+    for regime, seeds in (("partial", (0, 1)), ("asymmetric", (0, 1))):
+        for seed in seeds:
+            out = tmp_path / regime / f"seed{seed}"
+            argv = [
+                "train", "--task", ROCK, "--algo", "trpo", "--regime", regime,
+                "--steps", "512", "--seed", str(seed), "--set", "n_steps=128",
+                "--no-progress", "--out", str(out),
+            ]  # fmt: skip
+            assert main(argv) == 0
+    table = aggregate_frame(load_runs([tmp_path]), n_boot=50)
+    rows = table[table["statistic"] == "probability_of_improvement"]
+    assert rows["regime"].tolist() == ["asymmetric>partial"]
+
+
+def test_a_preset_runs_a_new_method_next_to_its_partial_cells():
+    from guided_rl.analysis.summary import preset_mismatch
+    from guided_rl.experiments.presets import get_preset
+
+    preset = get_preset("table4.6")
+    runs = preset.runs(seeds=1, tasks=["RockSample-4-4"], regimes=["partial", "asymmetric"])
+    partial = [r for r in runs if r.regime == "partial"]
+    asymmetric = [r for r in runs if r.regime == "asymmetric"]
+    assert [r.algo for r in asymmetric] == [r.algo for r in partial] == ["copos", "trpo"]
+    for mine, base in zip(asymmetric, partial):
+        assert mine.differences(base) == ["regime"]
+        assert preset_mismatch(mine.to_dict()) is None
+    with pytest.raises(ValueError, match="unknown regime"):
+        preset.runs(seeds=1, regimes=["asymetric"])
