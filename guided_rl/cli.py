@@ -80,7 +80,7 @@ def _add_train(sub) -> None:
     )
     p.add_argument("--config", help="JSON file with TrainConfig fields (flags override it)")
     p.add_argument("--task", help="task id, e.g. guided_rl/RockSample-4-4-v0 (see `grl tasks`)")
-    p.add_argument("--algo", help="ppo, trpo, sac or copos")
+    p.add_argument("--algo", help="ppo, trpo, sac, copos or recurrentppo (an LSTM policy)")
     p.add_argument(
         "--regime", help=f"one of {', '.join(REGIMES)} (default guided; docs/methods.md)"
     )

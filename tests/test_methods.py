@@ -190,3 +190,49 @@ def test_a_preset_runs_a_new_method_next_to_its_partial_cells():
         assert preset_mismatch(mine.to_dict()) is None
     with pytest.raises(ValueError, match="unknown regime"):
         preset.runs(seeds=1, regimes=["asymetric"])
+
+
+def test_recurrentppo_learns_its_memory_on_one_frame_and_carries_it_through_test_episodes(
+    tmp_path,
+):
+    import guided_rl
+    from guided_rl.experiments.evaluation import episode_results
+
+    out = tmp_path / "lstm"
+    argv = [
+        "train", "--task", ROCK, "--algo", "recurrentppo", "--regime", "guided",
+        "--steps", "256", "--set", "n_steps=128", "--set", "batch_size=64", "--set", "n_epochs=1",
+        "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    meta = json.loads((out / "config.json").read_text())["_meta"]
+    assert meta["history"]["length"] == 1
+    assert meta["algorithm_class"].endswith(":RecurrentPPO")
+    run = guided_rl.load(out)
+    env = run.make_env()
+    # The evaluation's episode, played by hand with the LSTM state carried from step to step.
+    obs, _ = env.reset(seed=7)
+    state, start, total, done = None, np.ones(1, bool), 0.0, False
+    while not done:
+        action, state = run.model.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, bool)
+        obs, reward, terminated, truncated, _ = env.step(action)
+        total, done = total + float(reward), terminated or truncated
+    assert state is not None
+    given, predict = [], run.model.predict
+
+    def recording(obs, state=None, episode_start=None, deterministic=False):
+        given.append((state, bool(episode_start[0])))
+        return predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+    run.model.predict = recording
+    assert episode_results(run.model, env, 1, True, seed=7)["return"] == [total]
+    assert given[0] == (None, True) and len(given) > 1
+    assert all(s is not None and not start for s, start in given[1:]), "memory dropped"
+
+
+def test_asymmetric_regimes_refuse_a_recurrent_critic(tmp_path, capsys):
+    argv = ["train", "--task", ROCK, "--algo", "recurrentppo", "--regime", "asymmetric"]
+    assert main([*argv, "--out", str(tmp_path / "x")]) == 2
+    assert "not available for recurrentppo" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

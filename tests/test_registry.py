@@ -8,7 +8,8 @@ import guided_rl
 from guided_rl.analysis.runs import load_thesis_results, thesis_task
 from guided_rl.cli import main
 from guided_rl.envs.mujoco import MUJOCO_TASKS
-from guided_rl.envs.registry import GENERIC_DEFAULTS, MUJOCO_TASKS as REGISTRY_MUJOCO, TASKS
+from guided_rl.envs.registry import GENERIC_DEFAULTS, TASKS
+from guided_rl.envs.registry import MUJOCO_TASKS as REGISTRY_MUJOCO
 from guided_rl.experiments.tasks import task_defaults
 
 

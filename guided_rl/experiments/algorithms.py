@@ -26,6 +26,12 @@ class AlgorithmSpec:
     styles: dict[str, str] = field(default_factory=dict)
     """``baseline_style`` -> ``module:Class``; the first is the default, ``import_path`` is used
     when empty (docs/baselines.md)."""
+    policy: str = "MlpPolicy"
+    """The policy alias the algorithm is built with."""
+    history_length: int | None = None
+    """Frames of history by default (``None``: the task's); a recurrent policy needs one."""
+    asymmetric: bool = True
+    """Whether the asymmetric methods (docs/methods.md) apply."""
 
     def class_path(self, style: str | None = None) -> str:
         """The ``module:Class`` of ``style`` (``None``: the default style)."""
@@ -58,6 +64,14 @@ def _ppo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
         learning_rate=3e-4,
         policy_kwargs=dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), activation_fn=nn.Tanh),
     )
+
+
+def _recurrent_ppo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
+    # PPO's table A.2 with sb3-contrib's LSTM (one layer of 64, separate actor and critic
+    # LSTMs): memory learned instead of a fixed window, the thesis's future work (section 5).
+    kwargs = _ppo(task, discrete)
+    kwargs["policy_kwargs"] = dict(kwargs["policy_kwargs"], lstm_hidden_size=64)
+    return kwargs
 
 
 def _trust_region(task: TaskDefaults) -> dict[str, Any]:
@@ -120,6 +134,14 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         {"baselines": "guided_rl.algos.baselines:BaselinesTRPO", "sb3": "sb3_contrib:TRPO"},
     ),
     "sac": AlgorithmSpec("stable_baselines3:SAC", False, _sac),
+    "recurrentppo": AlgorithmSpec(
+        "sb3_contrib:RecurrentPPO",
+        True,
+        _recurrent_ppo,
+        policy="MlpLstmPolicy",
+        history_length=1,
+        asymmetric=False,
+    ),
     "copos": AlgorithmSpec("guided_rl.algos.copos:COPOS", True, _copos),
 }
 

@@ -101,7 +101,12 @@ class TrainConfig:
                 f"unknown algorithm {self.algo!r}{_suggest(self.algo, ALGORITHMS)}; "
                 f"expected one of {sorted(ALGORITHMS)}"
             )
-        get_method(self.regime)
+        if get_method(self.regime).asymmetric and not ALGORITHMS[self.algo].asymmetric:
+            usable = [a for a, spec in ALGORITHMS.items() if spec.asymmetric]
+            raise ValueError(
+                f"the {self.regime} regime is not available for {self.algo} (its critic has its "
+                f"own recurrent memory); use one of {', '.join(usable)}"
+            )
         for name in (
             "steps",
             "n_envs",

@@ -33,8 +33,12 @@ def episode_results(
     for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
         done, ret, disc, discount, length = False, 0.0, 0.0, 1.0, 0
+        state, start = None, np.ones(1, bool)  # a recurrent policy's memory, reset per episode
         while not done:
-            action, _ = model.predict(obs, deterministic=deterministic)
+            action, state = model.predict(
+                obs, state=state, episode_start=start, deterministic=deterministic
+            )
+            start = np.zeros(1, bool)
             obs, reward, terminated, truncated, _ = env.step(action)
             ret += float(reward)
             disc += discount * float(reward)

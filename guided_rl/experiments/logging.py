@@ -58,17 +58,37 @@ class CsvLog:
 
 
 def policy_entropy(model, observations: np.ndarray) -> float:
-    """Mean entropy of the policy over ``observations`` (a Monte-Carlo estimate for SAC)."""
+    """Mean entropy of the policy over ``observations`` (a Monte-Carlo estimate for SAC; a
+    recurrent policy's at the memory it had at each sample, from its rollout buffer)."""
     obs = th.as_tensor(observations, device=model.device)
     with th.no_grad():
         if hasattr(model, "actor") and hasattr(model.actor, "action_log_prob"):
             # Squashed Gaussian (SAC): no closed form; -E[log pi(a|s)] with a ~ pi(.|s).
             _, log_prob = model.actor.action_log_prob(obs)
             return float(-log_prob.mean())
-        entropy = model.policy.get_distribution(obs).entropy()
+        if hasattr(model.policy, "lstm_actor"):
+            entropy = _recurrent_distribution(model, obs).entropy()
+        else:
+            entropy = model.policy.get_distribution(obs).entropy()
         if entropy.ndim > 1:
             entropy = entropy.sum(dim=-1)
         return float(entropy.mean())
+
+
+def _recurrent_distribution(model, obs: th.Tensor):
+    """The action distribution of a recurrent (sb3-contrib) policy at every sample of its
+    rollout buffer: each sample a sequence of one step from the LSTM state stored with it."""
+    buffer = model.rollout_buffer
+
+    def per_sample(states: np.ndarray) -> th.Tensor:  # (T, layers, E, H) -> (layers, T*E, H)
+        layers, hidden = states.shape[1], states.shape[3]
+        flat = states.transpose(1, 0, 2, 3).reshape(layers, -1, hidden)
+        return th.as_tensor(flat, device=model.device)
+
+    states = (per_sample(buffer.hidden_states_pi), per_sample(buffer.cell_states_pi))
+    starts = th.as_tensor(buffer.episode_starts.reshape(-1), device=model.device)
+    distribution, _ = model.policy.get_distribution(obs, states, starts)
+    return distribution
 
 
 class RunLogger(BaseCallback):

@@ -66,6 +66,7 @@ def record_frames(
     seed_policy_sampling(first)
     env = run.make_env(view, render_mode="rgb_array")
     partial = view == "partial" or (view == "test" and run.config.regime != "full")
+    memory = {"state": None, "episode_start": np.ones(1, bool)}  # a recurrent policy's
     shown = "partial view" if partial else "full view"
     frames: list[np.ndarray] = []
     returns: list[float] = []
@@ -73,9 +74,13 @@ def record_frames(
         for episode in range(episodes):
             obs, _ = env.reset(seed=first + episode)
             total, step, done = 0.0, 0, False
+            memory["state"], memory["episode_start"] = None, np.ones(1, bool)
             frames.append(_caption(env.render(), f"ep {episode} step 0 return 0.0 ({shown})"))
             while not done and step < max_steps:
-                action, _ = run.model.predict(obs, deterministic=deterministic)
+                action, memory["state"] = run.model.predict(
+                    obs, deterministic=deterministic, **memory
+                )
+                memory["episode_start"] = np.zeros(1, bool)
                 obs, reward, terminated, truncated, _ = env.step(action)
                 total += float(reward)
                 step += 1

@@ -72,8 +72,9 @@ def history_options(config: TrainConfig) -> dict[str, Any]:
     """History wrapper options: the config's, else the task's defaults."""
     defaults = task_defaults(config.task)
     pick = lambda value, default: default if value is None else value  # noqa: E731
+    algorithm_frames = ALGORITHMS[config.algo].history_length  # a recurrent policy: 1 frame
     return dict(
-        length=pick(config.history_length, defaults.history_length),
+        length=pick(config.history_length, pick(algorithm_frames, defaults.history_length)),
         include_flag=pick(config.include_flag, defaults.include_flag),
         include_prev_action=pick(config.include_prev_action, defaults.include_prev_action),
         clear_on_reset=config.clear_history_on_reset,
@@ -192,7 +193,7 @@ def build(config: TrainConfig):
         venv = TruncationAsTermination(venv)
     venv.seed(config.seed)
     cls, kwargs = _algorithm(config, venv.action_space)
-    policy = "MlpPolicy"
+    policy = spec.policy
     if method.asymmetric:
         policy = asymmetric_policy(cls)
         actor_size = venv.get_attr("actor_size")[0]
