@@ -58,6 +58,10 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="make a task of a fully observable env: add N(0, NOISE^2) to its observation",
     )
     p.add_argument(
+        "--teacher",
+        help="the distill regime: the folder of the teacher, a full run of the same task",
+    )
+    p.add_argument(
         "--tensorboard",
         action="store_const",
         const=True,
@@ -141,6 +145,7 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "tensorboard",
         "hide",
         "noise",
+        "teacher",
         *RUN_OPTIONS,
     ):
         value = getattr(args, name)

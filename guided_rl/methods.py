@@ -13,6 +13,7 @@ The critic's input (on-policy: the value function; SAC: the Q-networks):
     ``full_history``: the full history (asymmetric actor-critic, Pinto et al. 2018);
     ``history_and_state``: the partial history and the full view of the current step
     (unbiased asymmetric actor-critic, Baisero & Amato 2022).
+A teacher's method (``distill``) trains no critic: the full history is what its teacher reads.
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ class Method:
     """What the critic reads: ``actor``, ``full_history`` or ``history_and_state``."""
     summary: str = ""
     """One line for ``grl tasks``-style listings and docs."""
+    teacher: bool = False
+    """Whether a teacher (a ``full`` run, ``--teacher RUN``) labels the actor's states; the
+    ``critic`` part of the observation is then what the teacher reads."""
 
     def __post_init__(self) -> None:
         if self.actor not in ACTOR_SAMPLES:
@@ -60,18 +64,18 @@ class Method:
 
     @property
     def asymmetric(self) -> bool:
-        """Whether the critic reads more than the actor."""
-        return self.critic != "actor"
+        """Whether the critic reads more than the actor (a teacher's method: no critic)."""
+        return self.critic != "actor" and not self.teacher
 
     @property
     def needs_full_view(self) -> bool:
         """Whether training needs the task's ``info["full_obs"]``."""
-        return self.actor != "partial" or self.asymmetric
+        return self.actor != "partial" or self.critic != "actor"
 
     @property
     def label(self) -> str:
         """The suffix of the algorithm's name in reports: COPOS-guided, PPO-asymmetric."""
-        return "" if self.actor in ("partial", "full") and not self.asymmetric else f"-{self.name}"
+        return "" if self.name in ("full", "partial") else f"-{self.name}"
 
 
 METHODS: dict[str, Method] = {
@@ -97,6 +101,13 @@ METHODS: dict[str, Method] = {
             "guided",
             "full_history",
             summary="GRL for the actor, a full-history critic",
+        ),
+        Method(
+            "distill",
+            "partial",
+            "full_history",
+            summary="DAgger: a full-state teacher (--teacher RUN) labels a partial student's states",
+            teacher=True,
         ),
     )
 }

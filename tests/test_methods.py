@@ -236,3 +236,110 @@ def test_asymmetric_regimes_refuse_a_recurrent_critic(tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path / "x")]) == 2
     assert "not available for recurrentppo" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+# --------------------------------------------------------------------------- distill (DAgger)
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory):
+    out = tmp_path_factory.mktemp("teacher") / "full"
+    argv = [
+        "train", "--task", ROCK, "--algo", "trpo", "--regime", "full", "--steps", "512",
+        "--set", "n_steps=128", "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    return out
+
+
+class ConstantTeacher:
+    """Always action 2; checks that it is shown the full history (flag 1 in its newest frame)."""
+
+    def __init__(self, frame_size):
+        self.frame_size, self.calls = frame_size, 0
+
+    def predict(self, obs, deterministic=False):
+        assert deterministic and (obs[:, 0] == 1).all(), "the teacher reads the full history"
+        self.calls += 1
+        return np.full(len(obs), 2), None
+
+
+def distill_config(teacher, **algo_kwargs):
+    return TrainConfig(
+        task=ROCK, algo="trpo", regime="distill", teacher=str(teacher), steps=512, n_envs=2,
+        algo_kwargs={"n_steps": 64, **algo_kwargs},
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("beta_decay, teacher_share", [(0.0, (0.0, 0.4)), (0.5, (0.35, 0.8))])
+def test_dagger_mixes_teacher_and_student_actions_and_labels_every_state_with_the_teacher(
+    teacher, beta_decay, teacher_share
+):
+    # A student that barely learns (lr 1e-9) acts nearly uniformly over RockSample's 9 actions.
+    venv, model, *_ = build(distill_config(teacher, beta_decay=beta_decay, learning_rate=1e-9))
+    frame = venv.get_attr("history")[0].frame_size
+    model._teacher_model = ConstantTeacher(frame)
+    model.learn(64 * 2)  # iteration 0: beta = 1, the teacher's rollouts
+    assert (model.rollout_buffer.actions == 2).all()
+    model.learn(64 * 2, reset_num_timesteps=False)  # iteration 1: beta = beta_decay
+    share = float((model.rollout_buffer.actions == 2).mean())
+    assert teacher_share[0] <= share <= teacher_share[1]
+    data = model.replay_buffer
+    assert len(data) == 2 * 64 * 2 and (data.actions[: len(data)] == 2).all()
+    actor_size = venv.get_attr("actor_size")[0]
+    assert data.observations.shape[1] == actor_size  # the student's part only
+    assert (data.observations[: len(data), 0] == 0).all()  # partial histories (flag 0)
+    venv.close()
+
+
+def test_the_student_fits_the_teachers_labels(teacher):
+    venv, model, *_ = build(distill_config(teacher))
+    model._teacher_model = ConstantTeacher(venv.get_attr("history")[0].frame_size)
+    model.learn(64 * 2)
+    obs = venv.reset()
+    action, _ = model.predict(obs, deterministic=True)
+    assert (action == 2).all(), "after one fit the student acts like its teacher"
+    venv.close()
+
+
+def test_a_distilled_student_plays_test_episodes_alone(tmp_path, teacher):
+    import guided_rl
+    from guided_rl.experiments.evaluation import episode_results
+
+    out = tmp_path / "student"
+    argv = [
+        "train", "--task", ROCK, "--algo", "trpo", "--regime", "distill", "--teacher",
+        str(teacher), "--steps", "256", "--set", "n_steps=128", "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["teacher_steps"] == 512  # the teacher's steps count in the budget
+    run = guided_rl.load(out)
+
+    class NoTeacher:
+        def predict(self, *args, **kwargs):
+            raise AssertionError("a teacher's action reached a test episode")
+
+    run.model._teacher_model = NoTeacher()
+    env = run.make_env()
+    obs, _ = env.reset(seed=0)
+    assert not obs[env.get_wrapper_attr("actor_size") :].any()
+    assert len(episode_results(run.model, env, 2, False, seed=0)["return"]) == 2
+
+
+def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher, capsys):
+    base = ["train", "--task", ROCK, "--algo", "trpo", "--regime", "distill"]
+    partial = tmp_path / "partial"
+    argv = ["train", "--task", ROCK, "--algo", "trpo", "--regime", "partial", "--steps", "128",
+            "--set", "n_steps=64", "--no-progress", "--out", str(partial)]  # fmt: skip
+    assert main(argv) == 0
+    for extra, message in (
+        ([], "needs --teacher RUN"),
+        (["--teacher", str(partial)], "regime 'partial'"),
+        (["--teacher", str(teacher), "--history-length", "3"], "history"),
+        (["--teacher", str(tmp_path / "nowhere")], "not a run folder"),
+    ):
+        out = tmp_path / "x"
+        assert main([*base, *extra, "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err
+        assert not out.exists()
+    assert main([*base[:-1], "partial", "--teacher", str(teacher), "--out", str(out)]) == 2
+    assert "--teacher applies to the distill regime" in capsys.readouterr().err

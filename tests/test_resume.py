@@ -115,7 +115,23 @@ def grl(argv, out):
 
 @pytest.mark.parametrize("kind", sorted(RUNS))
 def test_killed_run_resumes_to_identical_logs(tmp_path, kind):
-    argv = RUNS[kind]
+    check_kill_and_resume(tmp_path, RUNS[kind], kind)
+
+
+def test_killed_distillation_resumes_to_identical_logs(tmp_path):
+    """DAgger's aggregated dataset comes back from the checkpoint, its teacher from its folder."""
+    teacher = tmp_path / "teacher"
+    teach = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "full"]
+    subprocess.run(grl([*teach, "--steps", "1000", "--set", "n_steps=250"], teacher), check=True)
+    argv = [
+        *teach[:4], "--regime", "distill", "--teacher", str(teacher), "--steps", "5000",
+        "--set", "n_steps=250", "--set", "n_epochs=2", "--checkpoint-interval", "750",
+        "--eval-interval", "1000", "--eval-episodes", "2",
+    ]  # fmt: skip
+    check_kill_and_resume(tmp_path, argv, "distill")
+
+
+def check_kill_and_resume(tmp_path, argv, kind):
     reference, killed = tmp_path / "reference", tmp_path / "killed"
     subprocess.run(grl(argv, reference), check=True, capture_output=True)
 

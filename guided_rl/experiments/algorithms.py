@@ -180,7 +180,7 @@ def constructor_keywords(cls) -> set[str]:
 _POSITIVE_INTS = (
     "n_steps", "batch_size", "n_epochs", "buffer_size", "cg_max_steps", "n_critic_updates",
     "line_search_max_iter", "gradient_steps", "target_update_interval", "eta_search_iters",
-    "fisher_subsample", "n_eta_rounds",
+    "fisher_subsample", "n_eta_rounds", "dataset_size",
 )
 _NON_NEGATIVE_INTS = ("learning_starts",)
 # name -> (low, high, low included, high included)
@@ -197,6 +197,7 @@ _NUMBER_RANGES = {
     "max_grad_norm": (0.0, math.inf, False, False),
     "safe_kl_factor": (0.0, math.inf, False, False),
     "kl_tolerance": (0.0, math.inf, False, False),
+    "beta_decay": (0.0, 1.0, True, True),
 }
 
 
@@ -235,6 +236,32 @@ def check_hyperparameters(algo: str, kwargs: dict[str, Any]) -> None:
             if not inside:
                 interval = f"{'[' if low_in else '('}{low:g}, {high:g}{']' if high_in else ')'}"
                 raise ValueError(f"{algo}: {name} must be a number in {interval}, got {value!r}")
+
+
+def student_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dict[str, Any]):
+    """The ``distill`` regime's DAgger class and keywords: a student with the network of
+    ``algo``'s actor (its teacher's algorithm), a batch of the algorithm's on-policy size."""
+    from guided_rl.algos.distill import DAgger
+
+    overrides = dict(overrides)
+    accepted = constructor_keywords(DAgger)
+    for key in overrides:
+        if key in OWNED_BY_GRL or key == "teacher":
+            hint = OWNED_BY_GRL.get(key, "use --teacher RUN")
+            raise ValueError(f"distill: {key} is set by grl, not by --set; {hint}")
+        if key not in accepted:
+            raise ValueError(f"distill (DAgger) has no parameter {key!r}{did_you_mean(key, accepted)}")
+    teacher = ALGORITHMS[algo].defaults(task, discrete)
+    net = teacher.get("policy_kwargs", {}).get("net_arch", [32, 32])
+    actor = list(net["pi"] if isinstance(net, dict) else net)
+    activation = teacher.get("policy_kwargs", {}).get("activation_fn", nn.Tanh)
+    kwargs: dict[str, Any] = dict(
+        n_steps=teacher.get("n_steps", task.on_policy_batch),
+        policy_kwargs=dict(net_arch=dict(pi=actor, vf=[]), activation_fn=activation),
+    )
+    kwargs.update(overrides)
+    check_hyperparameters("distill", kwargs)
+    return DAgger, kwargs
 
 
 def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dict[str, Any]):

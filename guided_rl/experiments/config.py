@@ -71,6 +71,8 @@ class TrainConfig:
     ``"0,3,5-7"``; inclusive ranges), ``info["full_obs"]`` is the env's observation."""
     noise: float | None = None
     """Make a task of a fully observable env: the partial view adds N(0, noise²) to every dim."""
+    teacher: str | None = None
+    """The ``distill`` regime: the folder of the teacher, a ``full`` run of the same task."""
     progress_interval: int = 5000
     """Off-policy: environment steps between two rows of progress.csv."""
     checkpoint_interval: int = 50_000
@@ -101,7 +103,15 @@ class TrainConfig:
                 f"unknown algorithm {self.algo!r}{_suggest(self.algo, ALGORITHMS)}; "
                 f"expected one of {sorted(ALGORITHMS)}"
             )
-        if get_method(self.regime).asymmetric and not ALGORITHMS[self.algo].asymmetric:
+        method = get_method(self.regime)
+        if method.teacher and not self.teacher:
+            raise ValueError(
+                f"the {self.regime} regime needs --teacher RUN: the folder of a full run of "
+                f"{self.task} (grl train --regime full ...)"
+            )
+        if self.teacher is not None and not method.teacher:
+            raise ValueError(f"--teacher applies to the distill regime, not to {self.regime}")
+        if method.asymmetric and not ALGORITHMS[self.algo].asymmetric:
             usable = [a for a, spec in ALGORITHMS.items() if spec.asymmetric]
             raise ValueError(
                 f"the {self.regime} regime is not available for {self.algo} (its critic has its "

@@ -28,7 +28,12 @@ from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from guided_rl.algos.asymmetric import asymmetric_policy
-from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_kwargs, baseline_style
+from guided_rl.experiments.algorithms import (
+    ALGORITHMS,
+    algorithm_kwargs,
+    baseline_style,
+    student_kwargs,
+)
 from guided_rl.experiments.checkpoint import (
     CHECKPOINT_NAME,
     Checkpointer,
@@ -147,12 +152,44 @@ def _algorithm(config: TrainConfig, action_space: spaces.Space) -> tuple[type, d
         raise ValueError(
             f"sac needs a continuous (Box) action space; {config.task} has {action_space}"
         )
-    return algorithm_kwargs(
+    make = student_kwargs if get_method(config.regime).teacher else algorithm_kwargs
+    return make(
         config.algo,
         task_defaults(config.task),
         isinstance(action_space, spaces.Discrete),
         copy.deepcopy(config.algo_kwargs),  # SB3 adds keys to nested policy_kwargs in place
     )
+
+
+def check_teacher(config: TrainConfig) -> dict[str, Any]:
+    """The teacher's ``config.json`` after checking that it can teach ``config``'s student: a
+    ``full`` run of the same task and algorithm, with the same history of frames."""
+    folder = Path(config.teacher)
+    try:
+        teacher = TrainConfig.load(folder / "config.json")
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--teacher {folder}: not a run folder ({err})") from None
+    wrong = [
+        f"{name} {getattr(teacher, name)!r} (the student's: {mine!r})"
+        for name, mine in (("regime", "full"), ("task", config.task), ("algo", config.algo))
+        if getattr(teacher, name) != mine
+    ]
+    if history_options(teacher) != history_options(config):
+        wrong.append(
+            f"history {history_options(teacher)} (the student's: {history_options(config)})"
+        )
+    if wrong:
+        raise ValueError(f"--teacher {folder} cannot teach this run: it has {'; '.join(wrong)}")
+    return teacher.to_dict()
+
+
+def teacher_steps(config: TrainConfig) -> int | None:
+    """Environment steps the run's teacher was trained for (``None``: no teacher)."""
+    if config.teacher is None:
+        return None
+    from guided_rl.experiments.loading import load
+
+    return int(load(config.teacher).step)
 
 
 def check_runnable(config: TrainConfig) -> None:
@@ -166,6 +203,11 @@ def check_runnable(config: TrainConfig) -> None:
     env = make_task(config.task, config.env_kwargs, config.hide, config.noise)
     try:
         _algorithm(config, env.action_space)
+        if get_method(config.regime).teacher:
+            from guided_rl.experiments.loading import load
+
+            check_teacher(config)
+            load(config.teacher)  # something trained to teach with (a model or a checkpoint)
         if get_method(config.regime).needs_full_view:
             _, info = env.reset(seed=config.seed)
             if "full_obs" not in info:
@@ -194,7 +236,16 @@ def build(config: TrainConfig):
     venv.seed(config.seed)
     cls, kwargs = _algorithm(config, venv.action_space)
     policy = spec.policy
-    if method.asymmetric:
+    if method.teacher:
+        # DAgger's student reads the partial history; the teacher the full one behind it.
+        actor_size = venv.get_attr("actor_size")[0]
+        kwargs["teacher"] = str(config.teacher)
+        kwargs["policy_kwargs"] = {
+            **kwargs.get("policy_kwargs", {}),
+            "actor_input": (0, actor_size),
+            "critic_input": (0, actor_size),
+        }
+    elif method.asymmetric:
         policy = asymmetric_policy(cls)
         actor_size = venv.get_attr("actor_size")[0]
         actor, critic = critic_slices(method, venv.observation_space.shape[0], actor_size)
@@ -433,6 +484,8 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
             # a task outside the registry trains on generic defaults: say so in the record
             "task_defaults": "registry" if registered(config.task) else "generic",
             "method": dataclasses.asdict(get_method(config.regime)),
+            # the teacher's steps count in the run's budget (docs/methods.md)
+            "teacher_steps": teacher_steps(config),
         }
         (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
 
@@ -482,6 +535,7 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
         "resumed_from_step": None if checkpoint is None else checkpoint["num_timesteps"],
         "wall_time_s": round(wall, 2),
         "steps_per_s": round(remaining / wall, 1) if wall > 0 and remaining > 0 else None,
+        "teacher_steps": teacher_steps(config),
     }
     # Written last and atomically: its presence marks the run finished.
     tmp = out / f"summary.json.{os.getpid()}.tmp"

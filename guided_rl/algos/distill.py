@@ -1,0 +1,240 @@
+"""Teacher-student distillation by DAgger (Ross et al. 2011), as an SB3 on-policy algorithm.
+
+A teacher trained on the full state (a ``full`` run) labels the states that a partial-history
+student visits; the student learns to act like the teacher from the partial history alone.
+In iteration ``i`` each environment step executes the teacher's action with probability
+``beta_i = beta_decay ** i`` (the usual β-mixture: the first iteration is the teacher's own
+rollouts) and the student's otherwise; every visited state goes into an aggregated dataset
+(the newest ``dataset_size``) with the teacher's deterministic action, and the student is
+fitted to it by maximum likelihood.
+
+The observation is ``[partial history | full history]``
+(:class:`guided_rl.wrappers.critic.CriticObservation`): the teacher reads the full part, the
+student's policy (:class:`guided_rl.algos.asymmetric.AsymmetricActorCriticPolicy`) only the
+partial one. Test environments hold zeros in the full part, and the teacher acts only inside
+``collect_rollouts``: a test episode is the student's alone.
+"""
+
+from __future__ import annotations
+
+import random
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.utils import obs_as_tensor
+
+from guided_rl.algos.asymmetric import AsymmetricActorCriticPolicy
+
+
+class DemonstrationSet:
+    """The aggregated dataset: the newest ``size`` (student observation, teacher action) pairs.
+
+    Plain arrays, so a checkpoint pickles it as it pickles a replay buffer.
+    """
+
+    def __init__(self, size: int, obs_dim: int, action_shape: tuple[int, ...], discrete: bool):
+        self.size = int(size)
+        self.observations = np.zeros((self.size, obs_dim), np.float32)
+        dtype = np.int64 if discrete else np.float32
+        self.actions = np.zeros((self.size, *action_shape), dtype)
+        self.pos = 0
+        self.full = False
+
+    def __len__(self) -> int:
+        return self.size if self.full else self.pos
+
+    def add(self, observations: np.ndarray, actions: np.ndarray) -> None:
+        for obs, action in zip(observations, actions):
+            self.observations[self.pos] = obs
+            self.actions[self.pos] = action
+            self.pos = (self.pos + 1) % self.size
+            self.full = self.full or self.pos == 0
+
+
+class DAgger(OnPolicyAlgorithm):
+    """DAgger: a partial-history student imitating a full-state teacher (module docstring).
+
+    Args:
+        policy: the student's policy, an :class:`AsymmetricActorCriticPolicy` (``"MlpPolicy"``)
+            whose ``actor_input`` is the partial history; its value head is unused.
+        env: the training environments, emitting ``[partial history | full history]``.
+        teacher: the teacher's run folder (a ``full`` run of the same task and history).
+        n_steps: steps per environment per iteration.
+        batch_size, n_epochs, learning_rate: the student's fit on the aggregated dataset.
+        beta_decay: ``beta_i = beta_decay ** i``; 0 gives the student's rollouts from the
+            second iteration on, 1 the teacher's only (behaviour cloning).
+        dataset_size: the newest pairs kept.
+        gamma: discount (unused by the fit; kept for SB3's bookkeeping).
+    """
+
+    policy_aliases = {"MlpPolicy": AsymmetricActorCriticPolicy}  # noqa: RUF012
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        teacher: str | None = None,
+        n_steps: int = 2048,
+        batch_size: int = 256,
+        n_epochs: int = 10,
+        learning_rate: float = 1e-3,
+        beta_decay: float = 0.5,
+        dataset_size: int = 200_000,
+        gamma: float = 0.99,
+        policy_kwargs: dict[str, Any] | None = None,
+        seed: int | None = None,
+        device: str = "auto",
+        verbose: int = 0,
+        _init_setup_model: bool = True,
+        **kwargs: Any,
+    ):
+        if not 0.0 <= float(beta_decay) <= 1.0:
+            raise ValueError(f"beta_decay must lie in [0, 1], got {beta_decay}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            gamma=gamma,
+            gae_lambda=1.0,
+            ent_coef=0.0,
+            vf_coef=0.0,
+            max_grad_norm=10.0,
+            use_sde=False,
+            sde_sample_freq=-1,
+            policy_kwargs=policy_kwargs,
+            seed=seed,
+            device=device,
+            verbose=verbose,
+            _init_setup_model=False,
+            supported_action_spaces=(spaces.Box, spaces.Discrete),
+            **kwargs,
+        )
+        self.teacher = None if teacher is None else str(teacher)
+        self.batch_size = int(batch_size)
+        self.n_epochs = int(n_epochs)
+        self.beta_decay = float(beta_decay)
+        self.dataset_size = int(dataset_size)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        self._teacher_model = None
+        self.actor_size = int(self.policy_kwargs["actor_input"][1])
+        discrete = isinstance(self.action_space, spaces.Discrete)
+        self.replay_buffer = DemonstrationSet(
+            self.dataset_size, self.actor_size, self.action_space.shape, discrete
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        # The teacher is reloaded from its folder; the dataset goes into checkpoints only.
+        return [*super()._excluded_save_params(), "_teacher_model"]
+
+    @property
+    def teacher_model(self):
+        """The teacher's model, loaded from its folder when first needed (a trained student
+        plays and evaluates without it)."""
+        if self._teacher_model is None:
+            from guided_rl.experiments.loading import load
+
+            if self.teacher is None:
+                raise ValueError("DAgger needs teacher=RUN (the folder of a full run) to train")
+            # Building the teacher initialises a network: keep the training's generators as
+            # they were, so a resumed run (which loads it later) draws what the first did.
+            saved = th.get_rng_state(), np.random.get_state(), random.getstate()
+            try:
+                self._teacher_model = load(self.teacher).model
+            finally:
+                th.set_rng_state(saved[0])
+                np.random.set_state(saved[1])
+                random.setstate(saved[2])
+        return self._teacher_model
+
+    @property
+    def beta(self) -> float:
+        """The teacher's share of this iteration's executed actions."""
+        iteration = self.num_timesteps // (self.n_steps * self.n_envs)
+        return self.beta_decay**iteration
+
+    def teacher_actions(self, observations: np.ndarray) -> np.ndarray:
+        """The teacher's deterministic actions on the full part of ``observations``."""
+        actions, _ = self.teacher_model.predict(
+            observations[:, self.actor_size :], deterministic=True
+        )
+        return actions
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
+        assert self._last_obs is not None, "No previous observation was provided"
+        self.policy.set_training_mode(False)
+        rollout_buffer.reset()
+        callback.on_rollout_start()
+        beta = self.beta
+        discrete = isinstance(self.action_space, spaces.Discrete)
+        n_steps = 0
+        while n_steps < n_rollout_steps:
+            with th.no_grad():
+                obs_tensor = obs_as_tensor(self._last_obs, self.device)
+                actions, values, log_probs = self.policy(obs_tensor)
+            student = actions.cpu().numpy()
+            teacher = self.teacher_actions(self._last_obs).reshape(student.shape)
+            # the global numpy generator: seeded by the run and restored by its checkpoints
+            use_teacher = np.random.random(env.num_envs) < beta
+            mask = use_teacher.reshape(-1, *([1] * (student.ndim - 1)))
+            executed = np.where(mask, teacher, student)
+            self.replay_buffer.add(self._last_obs[:, : self.actor_size], teacher)
+            clipped = executed
+            if isinstance(self.action_space, spaces.Box):
+                clipped = np.clip(executed, self.action_space.low, self.action_space.high)
+            new_obs, rewards, dones, infos = env.step(clipped)
+            self.num_timesteps += env.num_envs
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return False
+            self._update_info_buffer(infos, dones)
+            n_steps += 1
+            buffered = executed.reshape(-1, 1) if discrete else executed
+            rollout_buffer.add(
+                self._last_obs, buffered, rewards, self._last_episode_starts, values, log_probs
+            )
+            self._last_obs = new_obs
+            self._last_episode_starts = dones
+        self.logger.record("distill/beta", beta)
+        callback.update_locals(locals())
+        callback.on_rollout_end()
+        return True
+
+    def train(self) -> None:
+        """Fit the student to the aggregated dataset by maximum likelihood."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        data = self.replay_buffer
+        n = len(data)
+        if n == 0:
+            return
+        discrete = isinstance(self.action_space, spaces.Discrete)
+        pad = np.zeros((1, self.observation_space.shape[0] - self.actor_size), np.float32)
+        losses = []
+        for _ in range(self.n_epochs):
+            order = np.random.permutation(n)
+            for start in range(0, n, self.batch_size):
+                idx = order[start : start + self.batch_size]
+                # The student reads the partial part only: the full part is zeros, as in tests.
+                obs = np.concatenate([data.observations[idx], np.repeat(pad, len(idx), 0)], 1)
+                obs_t = th.as_tensor(obs, device=self.device)
+                actions = th.as_tensor(data.actions[idx], device=self.device)
+                distribution = self.policy.get_distribution(obs_t)
+                log_prob = distribution.log_prob(actions.flatten() if discrete else actions)
+                loss = -log_prob.mean()
+                self.policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+                losses.append(float(loss.detach()))
+        self._n_updates += self.n_epochs
+        self.logger.record("distill/nll", float(np.mean(losses)))
+        self.logger.record("distill/dataset", n)
+        self.logger.record("train/n_updates", self._n_updates)
