@@ -10,7 +10,7 @@ SLOW   ?= $(if $(CI),1,0)
 # Test processes (pytest-xdist): one per core; JOBS=0 runs the suite in this process.
 JOBS   ?= auto
 
-.PHONY: demo test test-slow check clean
+.PHONY: demo test test-slow check docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -42,8 +42,16 @@ test-slow: $(VENV)/.installed-dev
 	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected" >&2; exit 1; fi; \
 	exit $$rc
 
+# The API reference from the docstrings, with the guides in docs/: site/index.html.
+$(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
+	$(BIN)/pip install -e '.[docs]'
+	touch $@ $(VENV)/.installed
+
+docs: $(VENV)/.installed-docs
+	$(BIN)/mkdocs build --strict
+
 check: $(VENV)/.installed-dev
 	$(BIN)/ruff check guided_rl tests benchmarks
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache
+	rm -rf $(VENV) build site *.egg-info .pytest_cache

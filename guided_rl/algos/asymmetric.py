@@ -63,10 +63,12 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
     The features extractor (``Flatten``, or the baselines style's running observation filter)
     still sees the whole observation; its output is cut before the two MLPs.
 
+    The other arguments are those of
+    :class:`stable_baselines3.common.policies.ActorCriticPolicy`.
+
     Args:
         actor_input: ``(start, stop)`` of the features the policy net reads.
         critic_input: ``(start, stop)`` of the features the value net reads.
-        *args, **kwargs: as :class:`stable_baselines3.common.policies.ActorCriticPolicy`.
     """
 
     def __init__(self, *args: Any, actor_input: Slice, critic_input: Slice, **kwargs: Any):
@@ -99,9 +101,11 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
 class AsymmetricSACPolicy(SACPolicy):
     """SB3's SAC ``MlpPolicy`` with the actor and the Q-networks on their own parts.
 
+    The other arguments are those of :class:`stable_baselines3.sac.policies.SACPolicy`.
+
     Args:
-        actor_input, critic_input: ``(start, stop)`` of the observation each reads.
-        *args, **kwargs: as :class:`stable_baselines3.sac.policies.SACPolicy`.
+        actor_input: ``(start, stop)`` of the observation the actor reads.
+        critic_input: ``(start, stop)`` of the observation the Q-networks read.
     """
 
     def __init__(self, *args: Any, actor_input: Slice, critic_input: Slice, **kwargs: Any):

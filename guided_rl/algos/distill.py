@@ -63,7 +63,9 @@ class DAgger(OnPolicyAlgorithm):
         env: the training environments, emitting ``[partial history | full history]``.
         teacher: the teacher's run folder (a ``full`` run of the same task and history).
         n_steps: steps per environment per iteration.
-        batch_size, n_epochs, learning_rate: the student's fit on the aggregated dataset.
+        batch_size: minibatch of the student's fit on the aggregated dataset.
+        n_epochs: passes over the dataset per iteration.
+        learning_rate: Adam's step size of the fit.
         beta_decay: ``beta_i = beta_decay ** i``; 0 gives the student's rollouts from the
             second iteration on, 1 the teacher's only (behaviour cloning).
         dataset_size: the newest pairs kept.

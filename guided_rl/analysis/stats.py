@@ -87,7 +87,9 @@ def bootstrap_curve(
     Args:
         curves: ``(seeds, grid)`` array; NaN where a seed has no value (before its first or
             after its last logged point, e.g. an unfinished run).
-        n_boot, seed, alpha: as in :func:`bootstrap_ci`.
+        n_boot: bootstrap resamples, as in :func:`bootstrap_ci`.
+        seed: seed of the resampling, as in :func:`bootstrap_ci`.
+        alpha: one minus the band's coverage, as in :func:`bootstrap_ci`.
 
     Returns:
         ``(mean, low, high)`` arrays of length ``grid``: at each grid point the mean over the
