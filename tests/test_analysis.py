@@ -528,3 +528,14 @@ def test_runs_mixing_copos_modes_are_refused(tmp_path):
         )
     with pytest.raises(ValueError, match="mix mode=faithful, mode=safe"):
         load_runs([tmp_path])
+
+
+def test_learning_curve_axes_clip_the_warm_up_only_when_it_would_flatten_the_rest():
+    from guided_rl.analysis.plots import warmup_limits
+
+    grid = np.linspace(0, 1000, 101)
+    late = np.where(grid < 100, -80.0, 8.0 + grid / 500)  # -80 early, then 8..10
+    low, high = warmup_limits(grid, [(late - 0.5, late + 0.5)])
+    assert 7 < low < 7.7 and 10.5 <= high < 11  # the -80 of the warm-up is off the axis
+    steady = 8.0 + grid / 500
+    assert warmup_limits(grid, [(steady - 0.5, steady + 0.5)]) is None

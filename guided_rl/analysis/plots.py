@@ -30,6 +30,10 @@ __all__ = ["GRID_POINTS", "figure_slug", "plot_task", "plot_tasks", "task_curves
 GRID_POINTS = 200
 """Points of the common step grid per task."""
 
+WARMUP = 0.1
+"""Share of the steps whose learning curve may fall outside the y-axis: the early returns of
+RockSample (-80 and below) would otherwise flatten the band where the algorithms part ways."""
+
 # Fixed colours, so that an algorithm looks the same in every figure and every report.
 _COLOURS = {
     "COPOS": "tab:blue",
@@ -144,6 +148,7 @@ def plot_task(
         for col in range(2):
             ax = axes[row, col]
             drawn = 0
+            bands: list[tuple[np.ndarray, np.ndarray]] = []
             for (observability, algorithm), (data, group) in curves[source].items():
                 if (observability == "full") != (col == 0):
                     continue
@@ -156,7 +161,10 @@ def plot_task(
                 colour = _colour(algorithm, spare)
                 ax.plot(grid, mean, color=colour, label=label, linewidth=1.4)
                 ax.fill_between(grid, low, high, color=colour, alpha=0.25, linewidth=0)
+                bands.append((np.fmin(low, mean), np.fmax(high, mean)))
                 drawn += 1
+            if source == "episodes" and bands:
+                _clip_warmup(ax, grid, bands)
             if drawn:
                 ax.legend(fontsize=8, loc="best")
             else:
@@ -187,6 +195,42 @@ def plot_task(
     fig.savefig(png, dpi=110, metadata={"Software": None})
     fig.savefig(pdf, metadata={"CreationDate": None, "ModDate": None})
     return [png, pdf]
+
+
+def warmup_limits(
+    grid: np.ndarray, bands: list[tuple[np.ndarray, np.ndarray]], warmup: float = WARMUP
+) -> tuple[float, float] | None:
+    """y-limits that show every band after the first ``warmup`` share of the steps, or
+    ``None`` when the warm-up would not flatten them (the bands after it span more than half
+    of the whole range)."""
+    late = grid >= warmup * grid[-1]
+    lows = np.concatenate([low[late] for low, _ in bands])
+    highs = np.concatenate([high[late] for _, high in bands])
+    if not (np.isfinite(lows).any() and np.isfinite(highs).any()):
+        return None
+    low, high = float(np.nanmin(lows)), float(np.nanmax(highs))
+    pad = 0.05 * max(high - low, 1e-9)
+    low, high = low - pad, high + pad
+    every_low = np.nanmin(np.concatenate([b[0] for b in bands]))
+    every_high = np.nanmax(np.concatenate([b[1] for b in bands]))
+    if high - low > 0.5 * (every_high - every_low):
+        return None
+    return low, high
+
+
+def _clip_warmup(ax, grid: np.ndarray, bands: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    limits = warmup_limits(grid, bands)
+    if limits is None:
+        return
+    ax.set_ylim(*limits)
+    ax.text(
+        0.01,
+        0.01,
+        f"y-axis fits the curves after the first {WARMUP:.0%} of steps",
+        transform=ax.transAxes,
+        fontsize=7,
+        color="gray",
+    )
 
 
 def plot_tasks(
