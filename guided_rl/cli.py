@@ -58,6 +58,13 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
         help="make a task of a fully observable env: add N(0, NOISE^2) to its observation",
     )
     p.add_argument(
+        "--state",
+        action="store_const",
+        const=True,
+        help="make a task of an env with get_state() and state_space (POPGym): partial view "
+        "[obs, zeros], full view [obs, state]",
+    )
+    p.add_argument(
         "--teacher",
         help="the distill regime: the folder of the teacher, a full run of the same task",
     )
@@ -145,6 +152,7 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "tensorboard",
         "hide",
         "noise",
+        "state",
         "teacher",
         *RUN_OPTIONS,
     ):
@@ -252,6 +260,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         "tensorboard",
         "hide",
         "noise",
+        "state",
         "schedule_end",
     ):
         if getattr(args, name) is not None:

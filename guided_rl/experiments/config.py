@@ -71,6 +71,9 @@ class TrainConfig:
     ``"0,3,5-7"``; inclusive ranges), ``info["full_obs"]`` is the env's observation."""
     noise: float | None = None
     """Make a task of a fully observable env: the partial view adds N(0, noise²) to every dim."""
+    state: bool = False
+    """Make a task of an env with a privileged state of another form (POPGym's
+    ``get_state()`` and ``state_space``): partial view ``[obs, zeros]``, full ``[obs, state]``."""
     teacher: str | None = None
     """The ``distill`` regime: the folder of the teacher, a ``full`` run of the same task."""
     progress_interval: int = 5000
@@ -129,8 +132,10 @@ class TrainConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        if self.hide is not None and self.noise is not None:
-            raise ValueError("give --hide or --noise, not both (one partial view per task)")
+        if sum((self.hide is not None, self.noise is not None, bool(self.state))) > 1:
+            raise ValueError(
+                "give one of --hide, --noise and --state, not several (one partial view per task)"
+            )
         if self.hide is not None:
             from guided_rl.experiments.tasks import parse_hide
 

@@ -99,13 +99,16 @@ def make_task(
     options: dict[str, Any],
     hide: str | None = None,
     noise: float | None = None,
+    state: bool = False,
 ) -> gym.Env:
     """``gym.make(task, **options)``, where an option the task does not have is a
     ``ValueError`` naming it (Gymnasium raises a ``TypeError`` from inside the constructor).
 
     ``hide`` (``--hide 2-6``) or ``noise`` (``--noise 0.05``) turn a fully observable env into a
     task on the spot: the partial view hides those dims (zeros) or adds N(0, noise²), and
-    ``info["full_obs"]`` holds the env's own observation."""
+    ``info["full_obs"]`` holds the env's own observation. ``state`` (``--state``) makes a task of
+    an env with a privileged state of another form (POPGym's ``get_state()``): partial view
+    ``[obs, zeros]``, full view ``[obs, state]`` (:class:`guided_rl.wrappers.state.PrivilegedState`)."""
     check_task_id(task)
     try:
         env = gym.make(task, **options)
@@ -118,6 +121,14 @@ def make_task(
         raise ValueError(
             f"task {task} has no option {key!r}{hint}; options it names: {', '.join(listed)}"
         ) from None
+    if state:
+        from guided_rl.wrappers.state import PrivilegedState
+
+        try:
+            return PrivilegedState(env)
+        except ValueError as err:
+            env.close()
+            raise ValueError(f"--state on {task}: {err}") from None
     if hide is None and noise is None:
         return env
     from guided_rl.experiments.checkpoint import wrapper_layers

@@ -104,7 +104,7 @@ def make_env(
         options["render_mode"] = render_mode
     # FiniteCheck inside ReplayableEnv: a resumed episode is replayed through it, so its step
     # count stays right.
-    task = make_task(config.task, options, config.hide, config.noise)
+    task = make_task(config.task, options, config.hide, config.noise, config.state)
     env = ReplayableEnv(FiniteCheck(task, config.task))
     env = HistoryObservation(
         env, mode=mode, record_transitions=record_transitions, **history_options(config)
@@ -200,7 +200,7 @@ def check_runnable(config: TrainConfig) -> None:
         raise ValueError(
             "--tensorboard needs the tensorboard package: pip install 'guided-rl[tensorboard]'"
         )
-    env = make_task(config.task, config.env_kwargs, config.hide, config.noise)
+    env = make_task(config.task, config.env_kwargs, config.hide, config.noise, config.state)
     try:
         _algorithm(config, env.action_space)
         if get_method(config.regime).teacher:
