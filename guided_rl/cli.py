@@ -524,11 +524,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("tasks", help="list the registered guided_rl tasks")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
     demo = sub.add_parser(
-        "demo", help="guided against partial COPOS on RockSample(4,4), a few minutes"
+        "demo", help="guided against partial TRPO on RockSample(4,4), a few minutes"
     )
-    demo.add_argument("--steps", type=int, default=150_000, help="budget per run")
+    demo.add_argument("--steps", type=int, default=80_000, help="budget per run")
     demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--algo", default="copos", help="copos (default), trpo or ppo")
+    demo.add_argument("--algo", default="trpo", help="trpo (default), copos or ppo")
     demo.add_argument("--out", default="runs/demo", help="folder for the two runs")
     return parser
 
