@@ -18,6 +18,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtr
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
+from guided_rl.algos.fast_sac import FastSACPolicy
+
 Slice = tuple[int, int]
 
 
@@ -98,7 +100,7 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
         return data
 
 
-class AsymmetricSACPolicy(SACPolicy):
+class AsymmetricSACPolicy(FastSACPolicy):
     """SB3's SAC ``MlpPolicy`` with the actor and the Q-networks on their own parts.
 
     The other arguments are those of :class:`stable_baselines3.sac.policies.SACPolicy`.
@@ -143,7 +145,7 @@ def asymmetric_policy(algorithm_class: type) -> type | str:
     if issubclass(algorithm_class, COPOS):
         return "MlpPolicy"  # CompatiblePolicy takes actor_input / critic_input itself
     if issubclass(algorithm_class, OffPolicyAlgorithm):
-        if algorithm_class.policy_aliases.get("MlpPolicy") is not SACPolicy:
+        if not issubclass(algorithm_class.policy_aliases.get("MlpPolicy", object), SACPolicy):
             raise ValueError(f"no asymmetric policy for {algorithm_class.__name__}")
         return AsymmetricSACPolicy
     return AsymmetricActorCriticPolicy

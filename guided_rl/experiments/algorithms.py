@@ -133,7 +133,14 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         _trpo,
         {"baselines": "guided_rl.algos.baselines:BaselinesTRPO", "sb3": "sb3_contrib:TRPO"},
     ),
-    "sac": AlgorithmSpec("stable_baselines3:SAC", False, _sac),
+    # baseline_style "fast" (default): SB3's SAC with less overhead, bit-identical results
+    # (guided_rl/algos/fast_sac.py); "sb3": SB3's own class.
+    "sac": AlgorithmSpec(
+        "stable_baselines3:SAC",
+        False,
+        _sac,
+        {"fast": "guided_rl.algos.fast_sac:FastSAC", "sb3": "stable_baselines3:SAC"},
+    ),
     "recurrentppo": AlgorithmSpec(
         "sb3_contrib:RecurrentPPO",
         True,
