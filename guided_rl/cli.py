@@ -245,9 +245,10 @@ def _add_sweep(sub) -> None:
 
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
-    from guided_rl.experiments.presets import get_preset
+    from guided_rl.experiments.presets import get_preset, teacher_folder
     from guided_rl.experiments.sweep import plan, run_sweep
 
+    teacher = args.teacher  # a template: each distill run gets its own seed's teacher
     overrides: dict[str, Any] = {}
     if args.algo_kwargs:
         overrides["algo_kwargs"] = _parse_assignments(args.algo_kwargs, "--set")
@@ -279,6 +280,7 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
             tasks=args.tasks,
             algos=args.algos,
             regimes=args.regimes,
+            teacher=teacher,
             **overrides,
         )
     else:
@@ -287,7 +289,15 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
         if args.steps_scale != 1.0:
             raise ValueError("--steps-scale scales a preset's budgets; without --preset use --steps")
         configs = [
-            TrainConfig(task=t, algo=a, regime=r, steps=args.steps, seed=s, **overrides)
+            TrainConfig(
+                task=t,
+                algo=a,
+                regime=r,
+                steps=args.steps,
+                seed=s,
+                teacher=teacher_folder(teacher, r, t, a, s),
+                **overrides,
+            )
             for t in args.tasks
             for a in args.algos
             for r in (args.regimes or ["guided"])

@@ -343,3 +343,34 @@ def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher
         assert not out.exists()
     assert main([*base[:-1], "partial", "--teacher", str(teacher), "--out", str(out)]) == 2
     assert "--teacher applies to the distill regime" in capsys.readouterr().err
+
+
+def test_a_sweep_gives_each_student_seed_its_own_teacher(tmp_path, capsys):
+    from guided_rl.experiments.sweep import plan
+
+    teachers = tmp_path / "teachers"
+    for seed in (0, 1):
+        argv = [
+            "train", "--task", ROCK, "--algo", "trpo", "--regime", "full", "--steps", "128",
+            "--seed", str(seed), "--set", "n_steps=64", "--no-progress",
+            "--out", str(teachers / f"seed{seed}"),
+        ]  # fmt: skip
+        assert main(argv) == 0
+    from guided_rl.experiments.presets import get_preset
+
+    template = str(teachers / "seed{seed}")
+    configs = get_preset("table4.6").runs(
+        seeds=2, tasks=["RockSample-4-4"], algos=["trpo"], regimes=["partial", "distill"],
+        teacher=template, steps_scale=1e-4,
+    )  # fmt: skip
+    students = [c for c in configs if c.regime == "distill"]
+    assert [c.teacher for c in students] == [str(teachers / "seed0"), str(teachers / "seed1")]
+    assert all(c.teacher is None for c in configs if c.regime == "partial")
+    plan(configs, tmp_path / "sweep")  # every teacher checked before anything starts
+    argv = [
+        "sweep", "--preset", "table4.6", "--task", "RockSample-4-4", "--algo", "trpo",
+        "--regime", "distill", "--seeds", "3", "--teacher", template, "--dry-run", "--no-cost",
+        "--out", str(tmp_path / "s"),
+    ]  # fmt: skip
+    assert main(argv) == 2  # seed 2 has no teacher
+    assert "seed2" in capsys.readouterr().err

@@ -73,9 +73,12 @@ class Preset:
         tasks: list[str] | None = None,
         algos: list[str] | None = None,
         regimes: list[str] | None = None,
+        teacher: str | None = None,
         **overrides: Any,
     ) -> list[TrainConfig]:
-        """The preset's run configs; ``seeds`` replaces every cell's seed count."""
+        """The preset's run configs; ``seeds`` replaces every cell's seed count. ``teacher`` is
+        the teacher folder of the runs of a teacher's method (``distill``), a template with
+        ``{seed}``, ``{task}`` and ``{algo}`` (:func:`teacher_folder`)."""
         if not (math.isfinite(steps_scale) and steps_scale > 0):
             raise ValueError(f"--steps-scale must be a positive number, got {steps_scale}")
         configs = []
@@ -97,6 +100,7 @@ class Preset:
                             regime=cell.regime,
                             steps=max(1, int(round(budget * steps_scale))),
                             seed=seed,
+                            teacher=teacher_folder(teacher, cell.regime, task, cell.algo, seed),
                             **{
                                 "n_envs": cell_fields["n_envs"],
                                 **overrides,
@@ -133,6 +137,22 @@ class Preset:
             if cell.regime == BASELINE_METHOD
         ]
         return (*self.cells, *extra)
+
+
+def teacher_folder(
+    template: str | None, regime: str, task: str, algo: str, seed: int
+) -> str | None:
+    """The teacher of one run: ``template`` with ``{seed}``, ``{task}`` (short name) and
+    ``{algo}`` filled in, for a teacher's method only (``None`` for the others), e.g.
+    ``runs/t46/{task}/{algo}-full/seed{seed}``: each student seed learns from its own teacher."""
+    if template is None or not get_method(regime).teacher:
+        return None
+    try:
+        return template.format(seed=seed, task=short_name(task), algo=algo)
+    except (KeyError, IndexError, ValueError) as err:
+        raise ValueError(
+            f"--teacher {template!r}: only {{seed}}, {{task}} and {{algo}} can be filled in ({err})"
+        ) from None
 
 
 def short_name(task: str) -> str:

@@ -60,7 +60,8 @@ def _check_runnable(configs: list[TrainConfig]) -> None:
     seen = set()
     for config in configs:
         key = json.dumps(
-            [config.task, config.algo, config.env_kwargs, config.algo_kwargs],
+            # a distill run's teacher is checked for every seed: each has its own
+            [config.task, config.algo, config.env_kwargs, config.algo_kwargs, config.teacher],
             sort_keys=True,
             default=repr,
         )
