@@ -494,9 +494,27 @@ def _record(args: argparse.Namespace, argv: list[str]) -> int:
 
 def _tasks(args: argparse.Namespace, argv: list[str]) -> int:
     import guided_rl
+    from guided_rl.envs.registry import TASKS
 
-    for task in guided_rl.TASK_IDS:
-        print(task)
+    del guided_rl  # imported for the registration of the tasks with Gymnasium
+    width = max(len(t) for t in TASKS)
+    name_width = max(len(t.report_name) for t in TASKS.values())
+    for task in TASKS.values():
+        d = task.defaults
+        print(
+            f"{task.id:<{width}}  {task.report_name:<{name_width}}  batch {d.on_policy_batch:<5} "
+            f"{d.history_length} frame(s)  reports {d.metric}"
+        )
+    return 0
+
+
+def _methods(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.methods import METHODS
+
+    width = max(len(m) for m in METHODS)
+    for method in METHODS.values():
+        print(f"{method.name:<{width}}  {method.summary}")
+    print("\n(--regime METHOD; what each trains, reads and tests on: docs/methods.md)")
     return 0
 
 
@@ -531,7 +549,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="the cells' variant: NAME for all, or ALGORITHM=NAME (repeatable), e.g. TRPO=sb3",
     )
     summ.add_argument("--out", required=True, help="the summary.csv to merge into")
-    sub.add_parser("tasks", help="list the registered guided_rl tasks")
+    sub.add_parser("tasks", help="list the registered guided_rl tasks and their defaults")
+    sub.add_parser("methods", help="list the methods (--regime values)")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
     demo = sub.add_parser(
         "demo", help="guided against partial TRPO on RockSample(4,4), a few minutes"
@@ -551,6 +570,7 @@ COMMANDS = {
     "record": _record,
     "summary": _summary,
     "tasks": _tasks,
+    "methods": _methods,
     "presets": _presets,
     "demo": _demo,
 }

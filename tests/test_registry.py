@@ -42,3 +42,14 @@ def test_a_task_outside_the_registry_trains_on_generic_defaults_and_says_so(tmp_
     assert meta["history"]["length"] == GENERIC_DEFAULTS.history_length
     assert meta["method"]["actor"] == "guided"
     assert task_defaults("Pendulum-v1") is GENERIC_DEFAULTS
+
+
+def test_grl_tasks_and_grl_methods_list_the_registries(capsys):
+    from guided_rl.methods import METHODS
+
+    assert main(["tasks"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == list(TASKS)
+    assert main(["methods"]) == 0
+    text = capsys.readouterr().out
+    assert all(f"{name} " in text for name in METHODS)
