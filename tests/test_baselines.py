@@ -160,3 +160,26 @@ def test_terminal_truncation_does_not_bootstrap(tmp_path):
     # RockSample's rewards are whole numbers; a bootstrapped value is not
     assert np.array_equal(stored["terminal"], np.round(stored["terminal"]))
     assert not np.array_equal(stored["bootstrap"], np.round(stored["bootstrap"]))
+
+
+def test_the_observation_filters_cached_statistics_follow_every_update():
+    import torch as th
+    from gymnasium import spaces
+
+    from guided_rl.algos.baselines import RunningObsFilter
+
+    space = spaces.Box(-10, 10, (3,))
+    f = RunningObsFilter(space)
+    x = th.randn(8, 3) * 4
+
+    def uncached(obs):
+        return th.clamp((obs.double() - f.mean) / f.std, -f.clip, f.clip).float()
+
+    assert th.equal(f(x), uncached(x))
+    f.update(th.randn(50, 3) * 3 + 1)  # in place: the cache must notice
+    assert th.equal(f(x), uncached(x))
+    other = RunningObsFilter(space)
+    other.update(th.randn(20, 3))
+    f.load_state_dict(other.state_dict())
+    assert th.equal(f(x), uncached(x))
+    assert th.equal(f(x), other(x))

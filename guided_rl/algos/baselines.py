@@ -77,9 +77,26 @@ class RunningObsFilter(BaseFeaturesExtractor):
             self.obs_sumsq += (x**2).sum(dim=0)
             self.obs_count += x.shape[0]
 
+    def _stats(self) -> tuple[th.Tensor, th.Tensor]:
+        """(mean, std), recomputed only when a buffer changed: the rollout calls ``forward``
+        once per step with statistics that change once per iteration (the buffers' in-place
+        version counters, bumped by :meth:`update` and ``load_state_dict``, key the cache)."""
+        key = tuple((id(b), b._version) for b in (self.obs_sum, self.obs_sumsq, self.obs_count))
+        cache = self.__dict__.get("_stats_cache")
+        if cache is None or cache[0] != key:
+            with th.no_grad():
+                cache = (key, self.mean, self.std)
+            self.__dict__["_stats_cache"] = cache
+        return cache[1], cache[2]
+
+    def _apply(self, *args: Any, **kwargs: Any):
+        self.__dict__["_stats_cache"] = None  # .to() / .double() replace the buffers
+        return super()._apply(*args, **kwargs)
+
     def forward(self, observations: th.Tensor) -> th.Tensor:
         x = observations.reshape(observations.shape[0], -1)
-        z = (x.double() - self.mean) / self.std
+        mean, std = self._stats()
+        z = (x.double() - mean) / std
         return th.clamp(z, -self.clip, self.clip).to(observations.dtype)
 
 
