@@ -44,7 +44,8 @@ def config(algo, regime, task=None, **fields):
 def test_every_regime_is_a_registered_method_and_typos_are_named():
     assert REGIMES[:3] == ("full", "partial", "guided")
     for name in REGIMES:
-        TrainConfig(task=ROCK, algo="trpo", regime=name, steps=100)
+        teacher = "runs/teacher" if METHODS[name].teacher else None
+        TrainConfig(task=ROCK, algo="trpo", regime=name, steps=100, teacher=teacher)
     with pytest.raises(ValueError, match="did you mean 'asymmetric'"):
         get_method("asymmetirc")
 
