@@ -13,44 +13,25 @@ import pytest
 from guided_rl.cli import main
 from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
 
+# RockSample, 5000 steps in iterations of 250, a checkpoint every 750, evaluations every 1000
+ON_POLICY = [
+    "--task",
+    "guided_rl/RockSample-4-4-v0",
+    "--steps",
+    "5000",
+    "--set",
+    "n_steps=250",
+    "--checkpoint-interval",
+    "750",
+    "--eval-interval",
+    "1000",
+    "--eval-episodes",
+    "2",
+]
 RUNS = {
-    "on-policy": [
-        "--task",
-        "guided_rl/RockSample-4-4-v0",
-        "--algo",
-        "trpo",
-        "--regime",
-        "guided",
-        "--steps",
-        "5000",
-        "--set",
-        "n_steps=250",
-        "--checkpoint-interval",
-        "750",
-        "--eval-interval",
-        "1000",
-        "--eval-episodes",
-        "2",
-    ],
+    "on-policy": ["--algo", "trpo", "--regime", "guided", *ON_POLICY],
     # an asymmetric critic's part of the observation is rendered from the history's state
-    "guided-asymmetric": [
-        "--task",
-        "guided_rl/RockSample-4-4-v0",
-        "--algo",
-        "copos",
-        "--regime",
-        "guided-asymmetric",
-        "--steps",
-        "5000",
-        "--set",
-        "n_steps=250",
-        "--checkpoint-interval",
-        "750",
-        "--eval-interval",
-        "1000",
-        "--eval-episodes",
-        "2",
-    ],
+    "guided-asymmetric": ["--algo", "copos", "--regime", "guided-asymmetric", *ON_POLICY],
     # the LSTM's memory at the checkpoint must come back with the model
     "recurrent": [
         "--task",

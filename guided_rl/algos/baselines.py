@@ -30,6 +30,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from torch.nn import functional as F
 
 from guided_rl.algos.copos.search import conjugate_gradient
+from guided_rl.algos.stats_cache import cached_by_version
 
 __all__ = ["BaselinesPPO", "BaselinesTRPO", "RunningObsFilter"]
 
@@ -78,16 +79,10 @@ class RunningObsFilter(BaseFeaturesExtractor):
             self.obs_count += x.shape[0]
 
     def _stats(self) -> tuple[th.Tensor, th.Tensor]:
-        """(mean, std), recomputed only when a buffer changed: the rollout calls ``forward``
-        once per step with statistics that change once per iteration (the buffers' in-place
-        version counters, bumped by :meth:`update` and ``load_state_dict``, key the cache)."""
-        key = tuple((id(b), b._version) for b in (self.obs_sum, self.obs_sumsq, self.obs_count))
-        cache = self.__dict__.get("_stats_cache")
-        if cache is None or cache[0] != key:
-            with th.no_grad():
-                cache = (key, self.mean, self.std)
-            self.__dict__["_stats_cache"] = cache
-        return cache[1], cache[2]
+        """(mean, std), recomputed only when :meth:`update` or ``load_state_dict`` changed the
+        statistics (:func:`~guided_rl.algos.stats_cache.cached_by_version`)."""
+        buffers = (self.obs_sum, self.obs_sumsq, self.obs_count)
+        return cached_by_version(self, "_stats_cache", buffers, lambda: (self.mean, self.std))
 
     def _apply(self, *args: Any, **kwargs: Any):
         self.__dict__["_stats_cache"] = None  # .to() / .double() replace the buffers

@@ -47,11 +47,12 @@ class DemonstrationSet:
         return self.size if self.full else self.pos
 
     def add(self, observations: np.ndarray, actions: np.ndarray) -> None:
-        for obs, action in zip(observations, actions):
-            self.observations[self.pos] = obs
-            self.actions[self.pos] = action
-            self.pos = (self.pos + 1) % self.size
-            self.full = self.full or self.pos == 0
+        """Append one row per environment (the oldest rows go once the set is full)."""
+        rows = (self.pos + np.arange(len(observations))) % self.size
+        self.observations[rows] = observations
+        self.actions[rows] = actions
+        self.full = self.full or self.pos + len(rows) >= self.size
+        self.pos = int(rows[-1] + 1) % self.size
 
 
 class DAgger(OnPolicyAlgorithm):

@@ -14,13 +14,11 @@ import guided_rl  # noqa: F401  (registers the tasks)
 from guided_rl.envs.registry import GENERIC_DEFAULTS, TASKS, TaskDefaults
 from guided_rl.suggest import did_you_mean
 
-TASK_DEFAULTS: dict[str, TaskDefaults] = {task.id: task.defaults for task in TASKS.values()}
-
 
 def task_defaults(task: str) -> TaskDefaults:
     """Defaults for ``task`` (:mod:`guided_rl.envs.registry`); a task that is not in the
     registry gets :data:`~guided_rl.envs.registry.GENERIC_DEFAULTS` (batch 2048, 5 frames)."""
-    return TASK_DEFAULTS.get(task, GENERIC_DEFAULTS)
+    return TASKS[task].defaults if task in TASKS else GENERIC_DEFAULTS
 
 
 def registered(task: str) -> bool:

@@ -161,9 +161,9 @@ def _algorithm(config: TrainConfig, action_space: spaces.Space) -> tuple[type, d
     )
 
 
-def check_teacher(config: TrainConfig) -> dict[str, Any]:
-    """The teacher's ``config.json`` after checking that it can teach ``config``'s student: a
-    ``full`` run of the same task and algorithm, with the same history of frames."""
+def check_teacher(config: TrainConfig) -> None:
+    """Raise ``ValueError`` unless ``config.teacher`` can teach ``config``'s student: a ``full``
+    run of the same task and algorithm, with the same history of frames."""
     folder = Path(config.teacher)
     try:
         teacher = TrainConfig.load(folder / "config.json")
@@ -180,7 +180,6 @@ def check_teacher(config: TrainConfig) -> dict[str, Any]:
         )
     if wrong:
         raise ValueError(f"--teacher {folder} cannot teach this run: it has {'; '.join(wrong)}")
-    return teacher.to_dict()
 
 
 def teacher_steps(config: TrainConfig) -> int | None:
@@ -449,6 +448,7 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
             f"{out} holds a finished run's model.zip and logs but no summary.json; restore "
             "summary.json, or delete the folder to train again (nothing was changed)"
         )
+    taught = teacher_steps(config)  # loads the teacher's model: once per start
     checkpoint = read_checkpoint(out / CHECKPOINT_NAME) if state == "resumable" else None
     if checkpoint is not None:
         _check_checkpoint_identity(checkpoint, config, out)
@@ -485,7 +485,7 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
             "task_defaults": "registry" if registered(config.task) else "generic",
             "method": dataclasses.asdict(get_method(config.regime)),
             # the teacher's steps count in the run's budget (docs/methods.md)
-            "teacher_steps": teacher_steps(config),
+            "teacher_steps": taught,
         }
         (out / "config.json").write_text(json.dumps(record, indent=2) + "\n")
 
@@ -535,7 +535,7 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
         "resumed_from_step": None if checkpoint is None else checkpoint["num_timesteps"],
         "wall_time_s": round(wall, 2),
         "steps_per_s": round(remaining / wall, 1) if wall > 0 and remaining > 0 else None,
-        "teacher_steps": teacher_steps(config),
+        "teacher_steps": taught,
     }
     # Written last and atomically: its presence marks the run finished.
     tmp = out / f"summary.json.{os.getpid()}.tmp"

@@ -70,10 +70,9 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self.history.split_frames(full_history)[1][0].astype(np.float32)
 
     def _extra(self) -> np.ndarray:
-        full = self.history._histories["full"].ravel()
-        if self.hidden:
+        if self.hidden:  # test envs: nothing to render
             return np.zeros(self.extra_size, np.float32)
-        return self._render(full)
+        return self._render(self.history._histories["full"].ravel())
 
     def _with_extra(self, obs: np.ndarray, full_history: np.ndarray | None = None) -> np.ndarray:
         if full_history is None or self.hidden:

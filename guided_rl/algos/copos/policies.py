@@ -35,6 +35,8 @@ from torch import nn
 from torch.distributions import Categorical, Normal
 from torch.func import functional_call, jvp
 
+from guided_rl.algos.stats_cache import cached_by_version
+
 __all__ = [
     "CompatiblePolicy",
     "MlpPolicy",
@@ -360,13 +362,7 @@ class CompatiblePolicy(BasePolicy):
         """(obs_mean, obs_std), recomputed only when a filter buffer changed (in-place version
         counters: ``update_obs_filter`` and ``load_state_dict`` both bump them)."""
         bufs = (self.obs_sum, self.obs_sumsq, self.obs_count)
-        key = tuple((id(b), b._version) for b in bufs)
-        cache = self.__dict__.get("_filter_cache")
-        if cache is None or cache[0] != key:
-            with th.no_grad():
-                cache = (key, self.obs_mean, self.obs_std)
-            self.__dict__["_filter_cache"] = cache
-        return cache[1], cache[2]
+        return cached_by_version(self, "_filter_cache", bufs, lambda: (self.obs_mean, self.obs_std))
 
     def update_obs_filter(self, raw_obs: th.Tensor) -> None:
         """Add a batch of raw observations to the running filter (once per iteration, §2)."""
