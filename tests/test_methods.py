@@ -161,7 +161,11 @@ def test_guided_asymmetric_mixes_the_actors_samples_only(tmp_path, algo):
 
 
 def test_reports_name_the_methods_and_compare_each_with_partial(tmp_path):
-    assert thesis_labels(ROCK, "ppo", "asymmetric") == ("RockSample(4,4)", "PPO-asymmetric", "partial")
+    assert thesis_labels(ROCK, "ppo", "asymmetric") == (
+        "RockSample(4,4)",
+        "PPO-asymmetric",
+        "partial",
+    )
     assert thesis_labels(ROCK, "trpo", "full")[1:] == ("TRPO", "full")
     for regime, seeds in (("partial", (0, 1)), ("asymmetric", (0, 1))):
         for seed in seeds:
@@ -232,11 +236,46 @@ def test_recurrentppo_learns_its_memory_on_one_frame_and_carries_it_through_test
     assert all(s is not None and not start for s, start in given[1:]), "memory dropped"
 
 
-def test_asymmetric_regimes_refuse_a_recurrent_critic(tmp_path, capsys):
-    argv = ["train", "--task", ROCK, "--algo", "recurrentppo", "--regime", "asymmetric"]
-    assert main([*argv, "--out", str(tmp_path / "x")]) == 2
-    assert "not available for recurrentppo" in capsys.readouterr().err
-    assert not (tmp_path / "x").exists()
+@pytest.mark.parametrize("regime", ASYMMETRIC)
+def test_recurrent_asymmetric_critic_remembers_the_privileged_part_the_actor_never_reads(regime):
+    cfg = TrainConfig(
+        task=ROCK, algo="recurrentppo", regime=regime, steps=256, n_envs=2,
+        algo_kwargs={"n_steps": 64, "batch_size": 32, "n_epochs": 1},
+    )  # fmt: skip
+    venv, model, *_ = build(cfg)
+    policy = model.policy
+    actor_size = venv.get_attr("actor_size")[0]
+    rng = np.random.default_rng(0)
+    first = venv.reset()[:1]
+    later = first.copy()
+    later[:, :actor_size] = rng.normal(size=(1, actor_size))  # the same privileged part after
+
+    def step(obs, state=None):
+        """(action parameters, value, LSTM state) after one step from ``state``."""
+        starts = th.tensor([state is None], dtype=th.float32)
+        if state is None:
+            zeros = th.zeros(policy.lstm_hidden_state_shape)
+            state = type(model._last_lstm_states)((zeros, zeros), (zeros, zeros))
+        obs_t = th.as_tensor(obs)
+        with th.no_grad():
+            _, value, _, new_state = policy(obs_t, state, starts, deterministic=True)
+            dist, _ = policy.get_distribution(obs_t, state.pi, starts)
+        return dist.distribution.logits.numpy(), value.numpy(), new_state
+
+    _, _, after_first = step(first)
+    privileged = first.copy()
+    privileged[:, actor_size:] += rng.normal(size=(1, first.shape[1] - actor_size))
+    _, _, after_privileged = step(privileged)
+    # The actor's memory holds nothing of the critic's part, the critic's memory does.
+    th.testing.assert_close(after_privileged.pi[0], after_first.pi[0], rtol=0, atol=0)
+    assert not th.allclose(after_privileged.vf[0], after_first.vf[0])
+    logits, value, _ = step(later, after_first)
+    logits2, value2, _ = step(later, after_privileged)
+    np.testing.assert_array_equal(logits2, logits)
+    assert not np.allclose(value2, value), "the critic must remember the privileged part"
+    assert policy.lstm_critic.input_size == policy.vf_features_extractor.features_dim
+    assert policy.lstm_actor.input_size == actor_size
+    venv.close()
 
 
 # --------------------------------------------------------------------------- distill (DAgger)

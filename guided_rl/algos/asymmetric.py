@@ -13,6 +13,7 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
+from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtractor
 from stable_baselines3.sac.policies import SACPolicy
@@ -135,13 +136,77 @@ class AsymmetricSACPolicy(FastSACPolicy):
         return data
 
 
+class AsymmetricRecurrentPolicy(RecurrentActorCriticPolicy):
+    """sb3-contrib's ``MlpLstmPolicy`` (RecurrentPPO) with the actor's LSTM on the actor part
+    and the critic's own LSTM (or, with ``enable_critic_lstm=False``, its linear layer) on the
+    critic part: the critic's memory integrates the privileged part over the episode.
+
+    The other arguments are those of
+    :class:`sb3_contrib.common.recurrent.policies.RecurrentActorCriticPolicy`; the features
+    extractor is never shared and the LSTM cannot be.
+
+    Args:
+        actor_input: ``(start, stop)`` of the observation the actor's LSTM reads.
+        critic_input: ``(start, stop)`` of the observation the critic reads.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Any,
+        *args: Any,
+        actor_input: Slice,
+        critic_input: Slice,
+        **kwargs: Any,
+    ):
+        if kwargs.get("shared_lstm"):
+            raise ValueError("an asymmetric recurrent policy cannot share its LSTM")
+        self.actor_input = tuple(actor_input)
+        self.critic_input = tuple(critic_input)
+        size = int(spaces.flatdim(observation_space))
+        # make_features_extractor is called twice by ActorCriticPolicy: actor first, then critic
+        self._parts = [
+            check_slice("actor_input", actor_input, size),
+            check_slice("critic_input", critic_input, size),
+        ]
+        kwargs["share_features_extractor"] = False
+        super().__init__(observation_space, action_space, lr_schedule, *args, **kwargs)
+        # sb3-contrib sizes the critic's input by the actor's features: size it by the critic's
+        critic_dim = self.vf_features_extractor.features_dim
+        actor_lstm = self.lstm_actor
+        if self.lstm_critic is not None:
+            self.lstm_critic = nn.LSTM(
+                critic_dim,
+                actor_lstm.hidden_size,
+                num_layers=actor_lstm.num_layers,
+                **self.lstm_kwargs,
+            )
+        else:
+            self.critic = nn.Linear(critic_dim, actor_lstm.hidden_size)
+        self.optimizer = self.optimizer_class(
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+    def make_features_extractor(self) -> TakeExtractor:
+        return TakeExtractor(self.observation_space, *self._parts.pop(0))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(actor_input=self.actor_input, critic_input=self.critic_input)
+        return data
+
+
 def asymmetric_policy(algorithm_class: type) -> type | str:
     """The policy (class, or ``"MlpPolicy"`` where the algorithm's own takes the slices) that an
     asymmetric method uses with ``algorithm_class``."""
+    from sb3_contrib import RecurrentPPO
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
     from guided_rl.algos.copos import COPOS
 
+    if issubclass(algorithm_class, RecurrentPPO):
+        return AsymmetricRecurrentPolicy
     if issubclass(algorithm_class, COPOS):
         return "MlpPolicy"  # CompatiblePolicy takes actor_input / critic_input itself
     if issubclass(algorithm_class, OffPolicyAlgorithm):

@@ -30,8 +30,6 @@ class AlgorithmSpec:
     """The policy alias the algorithm is built with."""
     history_length: int | None = None
     """Frames of history by default (``None``: the task's); a recurrent policy needs one."""
-    asymmetric: bool = True
-    """Whether the asymmetric methods (docs/methods.md) apply."""
 
     def class_path(self, style: str | None = None) -> str:
         """The ``module:Class`` of ``style`` (``None``: the default style)."""
@@ -147,7 +145,6 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         _recurrent_ppo,
         policy="MlpLstmPolicy",
         history_length=1,
-        asymmetric=False,
     ),
     "copos": AlgorithmSpec("guided_rl.algos.copos:COPOS", True, _copos),
 }

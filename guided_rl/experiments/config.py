@@ -114,12 +114,6 @@ class TrainConfig:
             )
         if self.teacher is not None and not method.teacher:
             raise ValueError(f"--teacher applies to the distill regime, not to {self.regime}")
-        if method.asymmetric and not ALGORITHMS[self.algo].asymmetric:
-            usable = [a for a, spec in ALGORITHMS.items() if spec.asymmetric]
-            raise ValueError(
-                f"the {self.regime} regime is not available for {self.algo} (its critic has its "
-                f"own recurrent memory); use one of {', '.join(usable)}"
-            )
         for name in (
             "steps",
             "n_envs",
