@@ -109,6 +109,12 @@ def _add_train(sub) -> None:
     )
     _add_run_options(p)
     p.add_argument(
+        "--teacher-steps",
+        type=int,
+        help="the distill regime without --teacher: train the teacher first (a full run, "
+        "into RUN/teacher) for this many steps; they count in the budget",
+    )
+    p.add_argument(
         "--set",
         action="append",
         metavar="KEY=VALUE",
@@ -154,6 +160,7 @@ def _train(args: argparse.Namespace, argv: list[str]) -> int:
         "noise",
         "state",
         "teacher",
+        "teacher_steps",
         *RUN_OPTIONS,
     ):
         value = getattr(args, name)
@@ -227,6 +234,12 @@ def _add_sweep(sub) -> None:
         help="pass an option to every run's task, e.g. --env-set blind_fill=hold",
     )
     _add_run_options(p)
+    p.add_argument(
+        "--teacher-share",
+        type=float,
+        help="distill runs without --teacher: train each its own teacher first, for this share "
+        "of the budget (the student gets the rest), e.g. 0.5",
+    )
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -238,14 +251,12 @@ def _add_sweep(sub) -> None:
     p.add_argument(
         "--no-cost", action="store_true", dest="no_cost", help="with --dry-run: only list"
     )
-    p.add_argument(
-        "--remeasure", action="store_true", help="with --dry-run: measure rates anew"
-    )
+    p.add_argument("--remeasure", action="store_true", help="with --dry-run: measure rates anew")
     p.add_argument("--out", required=True, help="folder of the sweep")
 
 
 def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
-    from guided_rl.experiments.presets import get_preset, teacher_folder
+    from guided_rl.experiments.presets import distill_budget, get_preset, teacher_folder
     from guided_rl.experiments.sweep import plan, run_sweep
 
     teacher = args.teacher  # a template: each distill run gets its own seed's teacher
@@ -281,21 +292,24 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
             algos=args.algos,
             regimes=args.regimes,
             teacher=teacher,
+            teacher_share=args.teacher_share,
             **overrides,
         )
     else:
         if not (args.tasks and args.algos and args.steps):
             raise ValueError("without --preset, give --task, --algo and --steps")
         if args.steps_scale != 1.0:
-            raise ValueError("--steps-scale scales a preset's budgets; without --preset use --steps")
+            raise ValueError(
+                "--steps-scale scales a preset's budgets; without --preset use --steps"
+            )
         configs = [
             TrainConfig(
                 task=t,
                 algo=a,
                 regime=r,
-                steps=args.steps,
                 seed=s,
                 teacher=teacher_folder(teacher, r, t, a, s),
+                **distill_budget(r, args.steps, args.teacher_share),
                 **overrides,
             )
             for t in args.tasks
@@ -391,7 +405,11 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
         if not runs:
             raise ValueError(f"no finished run under {', '.join(args.runs)}")
     path = build_report(
-        runs, args.out, n_boot=args.n_boot, seed=args.seed, summary=args.summary,
+        runs,
+        args.out,
+        n_boot=args.n_boot,
+        seed=args.seed,
+        summary=args.summary,
         variant=args.variant or ["preset"],
     )
     print(f"grl report: wrote {path}" + (f" and {args.summary}" if args.summary else ""))
@@ -602,9 +620,7 @@ def main(argv: list[str] | None = None) -> int:
         # The machine's, not the user's or ours: a full disk, a read-only or vanished folder.
         where = f" ({err.filename})" if err.filename else ""
         hint = "; rerun the same command to resume" if args.command in ("train", "sweep") else ""
-        print(
-            f"grl {args.command}: error: {err.strerror or err}{where}{hint}", file=sys.stderr
-        )
+        print(f"grl {args.command}: error: {err.strerror or err}{where}{hint}", file=sys.stderr)
         return 1
 
 

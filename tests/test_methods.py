@@ -372,7 +372,9 @@ def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher
             "--set", "n_steps=64", "--no-progress", "--out", str(partial)]  # fmt: skip
     assert main(argv) == 0
     for extra, message in (
-        ([], "needs --teacher RUN"),
+        ([], "needs a teacher: --teacher RUN"),
+        (["--teacher-steps", "0"], "teacher_steps must be a positive integer"),
+        (["--teacher", str(teacher), "--teacher-steps", "64"], "not both"),
         (["--teacher", str(partial)], "regime 'partial'"),
         (["--teacher", str(teacher), "--history-length", "3"], "history"),
         (["--teacher", str(tmp_path / "nowhere")], "not a run folder"),
@@ -383,6 +385,53 @@ def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher
         assert not out.exists()
     assert main([*base[:-1], "partial", "--teacher", str(teacher), "--out", str(out)]) == 2
     assert "--teacher applies to the distill regime" in capsys.readouterr().err
+    assert main([*base[:-1], "partial", "--teacher-steps", "64", "--out", str(out)]) == 2
+    assert "--teacher-steps applies to the distill regime" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_a_student_trains_its_own_teacher_first_and_a_restart_reuses_it(tmp_path):
+    from guided_rl.experiments.train import TEACHER_FOLDER, own_teacher, train
+
+    def argv(out):
+        return [
+            "train", "--task", ROCK, "--algo", "trpo", "--regime", "distill", "--teacher-steps",
+            "256", "--steps", "256", "--set", "n_steps=64", "--set", "beta_decay=0.25",
+            "--n-envs", "2", "--no-progress", "--out", str(out),
+        ]  # fmt: skip
+
+    once = tmp_path / "once"
+    assert main(argv(once)) == 0
+    teacher = TrainConfig.load(once / TEACHER_FOLDER / "config.json")
+    assert (teacher.regime, teacher.steps, teacher.teacher) == ("full", 256, None)
+    assert teacher.algo_kwargs == {"n_steps": 64}  # the batch, not DAgger's beta_decay
+    assert json.loads((once / "summary.json").read_text())["teacher_steps"] == 256
+    runs = load_runs(once).runs
+    assert len(runs) == 1 and runs["regime"].tolist() == ["distill"]  # not its teacher
+    assert runs["budget"].tolist() == [512] and runs["steps"].tolist() == [512.0]
+
+    # Killed after the teacher finished: the restart trains the student from the same teacher.
+    twice = tmp_path / "twice"
+    cfg = TrainConfig.load(once / "config.json")
+    train(own_teacher(cfg), twice / TEACHER_FOLDER)
+    finished = (twice / TEACHER_FOLDER / "summary.json").stat().st_mtime_ns
+    assert main(argv(twice)) == 0
+    assert (twice / TEACHER_FOLDER / "summary.json").stat().st_mtime_ns == finished
+    for name in ("episodes.csv", "progress.csv"):
+        assert (twice / name).read_text() == (once / name).read_text()
+
+
+def test_a_preset_gives_distill_runs_their_teachers_share_of_the_budget():
+    from guided_rl.experiments.presets import get_preset
+
+    configs = get_preset("table4.6").runs(
+        seeds=1, tasks=["RockSample-4-4"], algos=["trpo"], regimes=["partial", "distill"],
+        teacher_share=0.25, steps_scale=1e-3,
+    )  # fmt: skip
+    steps = {c.regime: (c.steps, c.teacher_steps) for c in configs}
+    assert steps == {"partial": (3000, None), "distill": (2250, 750)}
+    with pytest.raises(ValueError, match="strictly between 0 and 1"):
+        get_preset("table4.6").runs(seeds=1, regimes=["distill"], teacher_share=1.0)
 
 
 def test_a_sweep_gives_each_student_seed_its_own_teacher(tmp_path, capsys):

@@ -269,9 +269,11 @@ class RunSet:
 
     Attributes:
         runs: one row per run: ``run`` (index into the other frames), ``path``, ``task_id``,
-            ``algo``, ``regime``, ``seed``, ``budget`` (config ``steps``), thesis naming
+            ``algo``, ``regime``, ``seed``, ``budget`` (config ``steps``, plus a student's teacher's
+            steps), thesis naming
             ``task``, ``algorithm``, ``observability``, the reported ``metric``, ``finished``
-            (``summary.json`` present), ``steps`` reached (last episode's step, or the summary's),
+            (``summary.json`` present), ``steps`` reached (last episode's step, or the summary's,
+            plus a student's teacher's steps),
             ``episodes`` and ``last40`` (the run's mean ``metric`` over its last 40 episodes,
             NaN without episodes).
         episodes: ``episodes.csv`` of every run plus ``run`` and ``curve`` (mean ``metric`` of
@@ -319,6 +321,9 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     if len(progress):
         last_step = max(last_step, float(progress["step"].iloc[-1]))
     steps = summary.get("steps", last_step) if finished else last_step
+    # A student's budget holds its teacher's steps (docs/methods.md): the teacher it was given
+    # (recorded at its start) or the one it trains first (planned in the config).
+    taught = (config.get("_meta") or {}).get("teacher_steps") or config.get("teacher_steps") or 0
     row = {
         "run": index,
         "path": str(folder),
@@ -326,13 +331,13 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "algo": config["algo"],
         "regime": config["regime"],
         "seed": config["seed"],
-        "budget": config["steps"],
+        "budget": config["steps"] + taught,
         "task": task,
         "algorithm": algorithm,
         "observability": observability,
         "metric": metric,
         "finished": finished,
-        "steps": float(steps) if steps is not None else last_step,
+        "steps": (float(steps) if steps is not None else last_step) + taught,
         "episodes": len(episodes),
         "last40": float(np.mean(values[-LAST_N:])) if len(values) else float("nan"),
         "variant": run_variant(config),

@@ -76,6 +76,10 @@ class TrainConfig:
     ``get_state()`` and ``state_space``): partial view ``[obs, zeros]``, full ``[obs, state]``."""
     teacher: str | None = None
     """The ``distill`` regime: the folder of the teacher, a ``full`` run of the same task."""
+    teacher_steps: int | None = None
+    """The ``distill`` regime without ``teacher``: train the teacher first, a ``full`` run of
+    this config for this many steps, into ``RUN/teacher``. As with ``teacher``, the student
+    trains ``steps`` and the reported budget is ``steps`` plus the teacher's steps."""
     progress_interval: int = 5000
     """Off-policy: environment steps between two rows of progress.csv."""
     checkpoint_interval: int = 50_000
@@ -107,13 +111,25 @@ class TrainConfig:
                 f"expected one of {sorted(ALGORITHMS)}"
             )
         method = get_method(self.regime)
-        if method.teacher and not self.teacher:
+        if self.teacher_steps is not None and (
+            not isinstance(self.teacher_steps, int)
+            or isinstance(self.teacher_steps, bool)
+            or self.teacher_steps < 1
+        ):
             raise ValueError(
-                f"the {self.regime} regime needs --teacher RUN: the folder of a full run of "
-                f"{self.task} (grl train --regime full ...)"
+                f"teacher_steps must be a positive integer, got {self.teacher_steps!r}"
             )
-        if self.teacher is not None and not method.teacher:
-            raise ValueError(f"--teacher applies to the distill regime, not to {self.regime}")
+        if method.teacher and not (self.teacher or self.teacher_steps):
+            raise ValueError(
+                f"the {self.regime} regime needs a teacher: --teacher RUN (the folder of a full "
+                f"run of {self.task}) or --teacher-steps N (train one first, for N steps)"
+            )
+        if self.teacher is not None and self.teacher_steps is not None:
+            raise ValueError("give --teacher RUN or --teacher-steps N, not both")
+        for name in ("teacher", "teacher_steps"):
+            if getattr(self, name) is not None and not method.teacher:
+                flag = name.replace("_", "-")
+                raise ValueError(f"--{flag} applies to the distill regime, not to {self.regime}")
         for name in (
             "steps",
             "n_envs",

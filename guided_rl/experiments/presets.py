@@ -74,11 +74,13 @@ class Preset:
         algos: list[str] | None = None,
         regimes: list[str] | None = None,
         teacher: str | None = None,
+        teacher_share: float | None = None,
         **overrides: Any,
     ) -> list[TrainConfig]:
         """The preset's run configs; ``seeds`` replaces every cell's seed count. ``teacher`` is
         the teacher folder of the runs of a teacher's method (``distill``), a template with
-        ``{seed}``, ``{task}`` and ``{algo}`` (:func:`teacher_folder`)."""
+        ``{seed}``, ``{task}`` and ``{algo}`` (:func:`teacher_folder`); ``teacher_share``
+        instead has each of them train its own teacher first (:func:`distill_budget`)."""
         if not (math.isfinite(steps_scale) and steps_scale > 0):
             raise ValueError(f"--steps-scale must be a positive number, got {steps_scale}")
         configs = []
@@ -98,9 +100,13 @@ class Preset:
                             task=task,
                             algo=cell.algo,
                             regime=cell.regime,
-                            steps=max(1, int(round(budget * steps_scale))),
                             seed=seed,
                             teacher=teacher_folder(teacher, cell.regime, task, cell.algo, seed),
+                            **distill_budget(
+                                cell.regime,
+                                max(1, int(round(budget * steps_scale))),
+                                teacher_share,
+                            ),
                             **{
                                 "n_envs": cell_fields["n_envs"],
                                 **overrides,
@@ -121,7 +127,6 @@ class Preset:
             raise ValueError(f"the filters select no run of preset {self.name!r}")
         return configs
 
-
     def cells_with(self, regimes: list[str]) -> tuple[Cell, ...]:
         """The preset's cells, plus one per partial cell for every method in ``regimes`` the
         preset has no cell of (``--regime asymmetric``): a method beyond the thesis runs on the
@@ -137,6 +142,22 @@ class Preset:
             if cell.regime == BASELINE_METHOD
         ]
         return (*self.cells, *extra)
+
+
+def distill_budget(regime: str, budget: int, teacher_share: float | None) -> dict[str, int]:
+    """``steps`` (and ``teacher_steps``) of one run of ``budget`` steps: a teacher's method
+    (``distill``) with ``teacher_share`` spends that share training its own teacher first and
+    the rest on the student, so that every cell of a comparison has the same budget."""
+    if teacher_share is None or not get_method(regime).teacher:
+        return {"steps": budget}
+    if not (isinstance(teacher_share, float) and 0.0 < teacher_share < 1.0):
+        raise ValueError(f"--teacher-share must lie strictly between 0 and 1, got {teacher_share}")
+    taught = max(1, int(round(budget * teacher_share)))
+    if taught >= budget:
+        raise ValueError(
+            f"--teacher-share {teacher_share} leaves no steps of {budget} to the student"
+        )
+    return {"steps": budget - taught, "teacher_steps": taught}
 
 
 def teacher_folder(

@@ -182,6 +182,31 @@ def check_teacher(config: TrainConfig) -> None:
         raise ValueError(f"--teacher {folder} cannot teach this run: it has {'; '.join(wrong)}")
 
 
+TEACHER_FOLDER = "teacher"
+"""Where a ``distill`` run with ``teacher_steps`` trains its own teacher, inside its folder."""
+
+# The hyperparameters a run's own teacher shares with its student: the batch and the style.
+# The rest of ``--set`` is DAgger's (beta_decay, the student's learning rate and epochs).
+_SHARED_WITH_TEACHER = ("n_steps", "baseline_style")
+
+
+def own_teacher(config: TrainConfig) -> TrainConfig:
+    """The ``full`` run that a ``distill`` config with ``teacher_steps`` trains first: the
+    same task, algorithm, history, seed and batch, with the algorithm's defaults otherwise."""
+    kwargs = {k: v for k, v in config.algo_kwargs.items() if k in _SHARED_WITH_TEACHER}
+    return dataclasses.replace(
+        config, regime="full", teacher=None, teacher_steps=None, steps=config.teacher_steps,
+        algo_kwargs=kwargs,
+    )  # fmt: skip
+
+
+def student_config(config: TrainConfig, out: Path) -> TrainConfig:
+    """``config`` as the student is built from it: a run's own teacher is ``out/teacher``."""
+    if not config.teacher_steps:
+        return config
+    return dataclasses.replace(config, teacher=str(out / TEACHER_FOLDER), teacher_steps=None)
+
+
 def teacher_steps(config: TrainConfig) -> int | None:
     """Environment steps the run's teacher was trained for (``None``: no teacher)."""
     if config.teacher is None:
@@ -202,7 +227,9 @@ def check_runnable(config: TrainConfig) -> None:
     env = make_task(config.task, config.env_kwargs, config.hide, config.noise, config.state)
     try:
         _algorithm(config, env.action_space)
-        if get_method(config.regime).teacher:
+        if config.teacher_steps:
+            check_runnable(own_teacher(config))
+        elif get_method(config.regime).teacher:
             from guided_rl.experiments.loading import load
 
             check_teacher(config)
@@ -211,7 +238,7 @@ def check_runnable(config: TrainConfig) -> None:
             _, info = env.reset(seed=config.seed)
             if "full_obs" not in info:
                 raise ValueError(
-                    f'the {config.regime} regime needs the full view, and {config.task} gives no '
+                    f"the {config.regime} regime needs the full view, and {config.task} gives no "
                     'info["full_obs"]: describe its partial view with --hide DIMS or --noise '
                     "SIGMA, or train --regime partial"
                 )
@@ -402,8 +429,10 @@ def _check_checkpoint_identity(checkpoint: dict, config: TrainConfig, out: Path)
         theirs = None
     diff = None if theirs is None else config.differences(theirs)
     if theirs is None or diff:
-        what = "no config" if theirs is None else ", ".join(
-            f"{k}={getattr(theirs, k)!r}" for k in diff
+        what = (
+            "no config"
+            if theirs is None
+            else ", ".join(f"{k}={getattr(theirs, k)!r}" for k in diff)
         )
         raise ValueError(
             f"{out / CHECKPOINT_NAME} belongs to another run ({what}); it was not used"
@@ -448,14 +477,17 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
             f"{out} holds a finished run's model.zip and logs but no summary.json; restore "
             "summary.json, or delete the folder to train again (nothing was changed)"
         )
-    taught = teacher_steps(config)  # loads the teacher's model: once per start
+    if config.teacher_steps:  # the run's own teacher first (it resumes, or is finished)
+        train(own_teacher(config), out / TEACHER_FOLDER)
+    student = student_config(config, out)
+    taught = teacher_steps(student)  # loads the teacher's model: once per start
     checkpoint = read_checkpoint(out / CHECKPOINT_NAME) if state == "resumable" else None
     if checkpoint is not None:
         _check_checkpoint_identity(checkpoint, config, out)
     torch.set_num_threads(config.threads)
     set_random_seed(config.seed)
 
-    venv, model, guidance, p_full, kwargs = build(config)
+    venv, model, guidance, p_full, kwargs = build(student)
     batch = getattr(model, "n_steps", 0) * config.n_envs
     if ALGORITHMS[config.algo].on_policy and config.steps % batch and checkpoint is None:
         iterations = config.total_iterations(model.n_steps)
