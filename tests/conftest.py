@@ -59,6 +59,34 @@ class ToyPOMDP(gym.Env):
         return partial, reward, False, truncated, {"full_obs": full}
 
 
+class Coin(gym.Env):
+    """A coin (±1) tossed at reset pays its value every step, whatever the action: the return is
+    predictable from the coin alone, which only the full view ``[t/10, coin]`` shows (the
+    partial view is ``[t/10, 0]``). A critic that reads the full view can explain the returns;
+    one that reads the partial view cannot."""
+
+    metadata = {"render_modes": []}
+    horizon = 10
+
+    def __init__(self):
+        self.observation_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.action_space = spaces.Discrete(2)
+
+    def _views(self):
+        full = np.array([self.t / 10.0, self.coin], np.float32)
+        return np.array([self.t / 10.0, 0.0], np.float32), {"full_obs": full}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t, self.coin = 0, float(self.np_random.choice([-1.0, 1.0]))
+        return self._views()
+
+    def step(self, action):
+        self.t += 1
+        partial, info = self._views()
+        return partial, self.coin, False, self.t >= self.horizon, info
+
+
 @pytest.fixture
 def toy_env():
     return ToyPOMDP
@@ -66,6 +94,7 @@ def toy_env():
 
 if "grl-test/Toy-v0" not in gym.registry:
     gym.register("grl-test/Toy-v0", entry_point="tests.conftest:ToyPOMDP")
+    gym.register("grl-test/Coin-v0", entry_point="tests.conftest:Coin")
     gym.register(
         "grl-test/ToyBox-v0", entry_point="tests.conftest:ToyPOMDP", kwargs={"discrete": False}
     )

@@ -116,6 +116,28 @@ def test_the_critic_reads_the_privileged_part_and_the_actor_does_not(algo, regim
     venv.close()
 
 
+@pytest.mark.parametrize("algo", ["trpo", "copos"])
+def test_only_a_critic_that_reads_the_full_state_explains_returns_set_by_the_hidden_part(algo):
+    from stable_baselines3.common.utils import explained_variance
+
+    def explained(regime):
+        cfg = TrainConfig(
+            task="grl-test/Coin-v0", algo=algo, regime=regime, steps=2000, n_envs=2, seed=0,
+            algo_kwargs={"n_steps": 100},
+        )  # fmt: skip
+        venv, model, *_ = build(cfg)
+        model.learn(cfg.steps)
+        buffer = model.rollout_buffer  # the last batch: values before its critic update
+        venv.close()
+        return explained_variance(buffer.values.flatten(), buffer.returns.flatten())
+
+    # Returns are ±(steps to go): the coin explains nearly all of their variance. After 10
+    # iterations the full-state critics explain about 0.8 of it (seed 0), the partial one 0.
+    assert explained("partial") < 0.2
+    for regime in ("asymmetric", "asymmetric-unbiased"):
+        assert explained(regime) > 0.6, regime
+
+
 @pytest.mark.parametrize("algo", ["trpo", "sac"])
 def test_guided_asymmetric_mixes_the_actors_samples_only(tmp_path, algo):
     """After p_full reached 0, the actor's samples are partial (flag 0) while the critic's part
