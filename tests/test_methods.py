@@ -3,6 +3,7 @@
 Each test would fail if a critic silently read the actor's (partial) view, if a privileged
 value reached a test episode, or if a run's recorded regime were not what it trained."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -441,6 +442,42 @@ def test_a_student_trains_its_own_teacher_first_and_a_restart_reuses_it(tmp_path
     assert (twice / TEACHER_FOLDER / "summary.json").stat().st_mtime_ns == finished
     for name in ("episodes.csv", "progress.csv"):
         assert (twice / name).read_text() == (once / name).read_text()
+
+
+def test_a_students_own_teacher_gets_its_algorithms_parameters_and_the_student_dagger_s():
+    from guided_rl.experiments.train import own_teacher
+
+    cfg = TrainConfig(
+        task=ROCK, algo="copos", regime="distill", teacher_steps=128, steps=128, n_envs=2,
+        algo_kwargs={"n_steps": 64, "mode": "safe", "beta_decay": 0.25, "learning_rate": 0.01},
+    )  # fmt: skip
+    assert own_teacher(cfg).algo_kwargs == {"n_steps": 64, "mode": "safe"}
+    _, model, *_ = build(cfg)  # the student takes no COPOS mode
+    assert (model.beta_decay, model.n_steps, model.learning_rate) == (0.25, 64, 0.01)
+    build(own_teacher(cfg))
+    with pytest.raises(ValueError, match="no parameter 'mode'"):
+        build(dataclasses.replace(cfg, teacher_steps=None, teacher="runs/t"))
+
+
+def test_the_methods_preset_compares_every_method_on_the_thesis_cells():
+    from guided_rl.experiments.presets import COMPARED_METHODS, get_preset
+
+    runs = get_preset("methods").runs(seeds=1)
+    for task in (ROCK, HOPPER, "guided_rl/LunarLander-POMDP-v0"):
+        cells = {(c.algo, c.regime) for c in runs if c.task == task}
+        assert cells == {("copos", m) for m in COMPARED_METHODS} | {
+            ("recurrentppo", "partial"), ("recurrentppo", "guided"),
+        }  # fmt: skip
+        distill = next(c for c in runs if c.task == task and c.regime == "distill")
+        partial = next(
+            c for c in runs if c.task == task and c.regime == "partial" and c.algo == "copos"
+        )
+        assert distill.steps + distill.teacher_steps == partial.steps  # the same budget
+    # Its partial cells are the thesis tables' cells (a sweep into one folder reuses them).
+    for table, task in (("table4.6", ROCK), ("table4.5", HOPPER)):
+        thesis = get_preset(table).runs(seeds=1, tasks=[task], algos=["copos"], regimes=["partial"])
+        mine = [c for c in runs if c.task == task and c.algo == "copos" and c.regime == "partial"]
+        assert mine == thesis
 
 
 def test_a_preset_gives_distill_runs_their_teachers_share_of_the_budget():

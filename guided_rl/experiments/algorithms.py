@@ -268,6 +268,26 @@ def student_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dic
     return DAgger, kwargs
 
 
+def split_for_own_teacher(algo: str, overrides: dict[str, Any]) -> tuple[dict, dict]:
+    """``(student's, teacher's)`` part of the ``--set`` of a distill run that trains its own
+    teacher: DAgger's parameters go to the student, the teacher algorithm's other parameters
+    (COPOS's ``mode``, ``entropy_bound``, ``baseline_style``, ...) to the teacher, the batch
+    ``n_steps`` to both. A parameter of neither stays with the student, whose check names it."""
+    from guided_rl.algos.distill import DAgger
+
+    student_keys = constructor_keywords(DAgger)
+    cls = ALGORITHMS[algo].load_class(overrides.get(BASELINE_STYLE))
+    teacher_keys = constructor_keywords(cls) | {BASELINE_STYLE}
+    student: dict[str, Any] = {}
+    teacher: dict[str, Any] = {}
+    for key, value in overrides.items():
+        if key in teacher_keys and (key not in student_keys or key == "n_steps"):
+            teacher[key] = value
+        if key in student_keys or key not in teacher_keys:
+            student[key] = value
+    return student, teacher
+
+
 def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dict[str, Any]):
     """The algorithm class and its keywords: thesis defaults updated by ``overrides``."""
     spec = ALGORITHMS[algo]

@@ -113,11 +113,20 @@ class Cost:
         return self.core_hours / usable
 
 
+def rate_config(config: TrainConfig) -> TrainConfig:
+    """The config whose measured rate projects ``config``: itself, or for a student that
+    trains its own teacher that teacher (the student cannot be measured before it exists)."""
+    from guided_rl.experiments.train import own_teacher
+
+    return own_teacher(config) if config.teacher_steps else config
+
+
 def project(
     runs: list[tuple[TrainConfig, int]], remeasure: bool = False, echo=print
 ) -> Cost:
     """Core-hours of ``runs`` (config, steps still to train), measuring each distinct setting
-    once unless this machine's cache has it."""
+    once unless this machine's cache has it (each at the rate of :func:`rate_config`)."""
+    runs = [(rate_config(c), steps) for c, steps in runs]
     book = _load()
     here = book.setdefault(machine(), {})
     rates: dict[str, float] = {}
@@ -138,18 +147,22 @@ def project(
 
 def steps_to_train(config: TrainConfig, out: Path) -> int:
     """Steps a sweep still has to train for this run folder: none when it is finished, from its
-    last checkpoint when it resumes (approximated from ``progress.csv``), else all."""
-    from guided_rl.experiments.train import run_state
+    last checkpoint when it resumes (approximated from ``progress.csv``), else all; a student's
+    own teacher (``teacher_steps``) included."""
+    from guided_rl.experiments.train import TEACHER_FOLDER, own_teacher, run_state
 
     state = run_state(out)
     if state == "finished":
         return 0
+    teacher = 0
+    if config.teacher_steps:
+        teacher = steps_to_train(own_teacher(config), out / TEACHER_FOLDER)
     if state != "resumable":
-        return config.steps
+        return config.steps + teacher
     try:
         last = (out / "progress.csv").read_text().strip().splitlines()[-1]
         step = int(float(last.split(",")[0]))
     except (OSError, ValueError, IndexError):
-        return config.steps
+        return config.steps + teacher
     done = step - step % max(config.checkpoint_interval, 1)
-    return max(config.steps - done, 0)
+    return max(config.steps - done, 0) + teacher

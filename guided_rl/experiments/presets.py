@@ -64,6 +64,11 @@ class Preset:
     """Task id -> training steps (section 4.2)."""
     cells: tuple[Cell, ...]
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Task options of every run."""
+    task_env_kwargs: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Task id -> options of that task's runs only (after ``env_kwargs``)."""
+    teacher_share: float | None = None
+    """The distill cells' default ``--teacher-share`` (``None``: they need ``--teacher``)."""
 
     def runs(
         self,
@@ -83,6 +88,8 @@ class Preset:
         instead has each of them train its own teacher first (:func:`distill_budget`)."""
         if not (math.isfinite(steps_scale) and steps_scale > 0):
             raise ValueError(f"--steps-scale must be a positive number, got {steps_scale}")
+        if teacher is None and teacher_share is None:
+            teacher_share = self.teacher_share
         configs = []
         cells = self.cells_with(regimes or [])
         for task, budget in self.budgets.items():
@@ -113,6 +120,7 @@ class Preset:
                                 # --env-set values win over the preset's task options.
                                 "env_kwargs": {
                                     **self.env_kwargs,
+                                    **self.task_env_kwargs.get(task, {}),
                                     **overrides.get("env_kwargs", {}),
                                 },
                                 # --set values win over the cell's own hyperparameters.
@@ -182,6 +190,12 @@ def short_name(task: str) -> str:
     return name[:-3] if name.endswith("-v0") else name
 
 
+#: issue 11's comparison: the ways of using the full state while training, with COPOS
+COMPARED_METHODS = (
+    "partial", "guided", "asymmetric", "guided-asymmetric", "asymmetric-unbiased", "distill",
+)  # fmt: skip
+
+
 def _cells(
     full: tuple[str, ...],
     partial: tuple[str, ...],
@@ -231,6 +245,29 @@ PRESETS: dict[str, Preset] = {
             "COPOS-guided, TRPO",
             {"guided_rl/RockSample-4-4-v0": 3_000_000, "guided_rl/RockSample-5-7-v0": 10_000_000},
             _cells(("copos", "trpo"), ("copos", "trpo"), ("copos",)),
+        ),
+        Preset(
+            "methods",
+            "Beyond the thesis (docs/methods.md): COPOS partial, guided, asymmetric, "
+            "guided-asymmetric, asymmetric-unbiased, distill (its teacher trained first, half "
+            "the budget) and RecurrentPPO partial, guided on RockSample(4,4) (3M steps), "
+            "Hopper-POMDP (v4, 1M) and LunarLander-POMDP (5M); 5 seeds",
+            {
+                "guided_rl/RockSample-4-4-v0": 3_000_000,
+                "guided_rl/Hopper-POMDP-v0": 1_000_000,
+                "guided_rl/LunarLander-POMDP-v0": 5_000_000,
+            },
+            tuple(
+                Cell(algo, regime, 5, kwargs, BATCH_ENVS.get(algo, 1))
+                for algo, regimes, kwargs in (
+                    ("copos", COMPARED_METHODS, COPOS_REPRODUCTION),
+                    ("recurrentppo", ("partial", "guided"), {}),
+                )
+                for regime in regimes
+            ),
+            # the MuJoCo layout of table 4.5, so that the partial cells are its cells
+            task_env_kwargs={"guided_rl/Hopper-POMDP-v0": {"version": "v4"}},
+            teacher_share=0.5,
         ),
         Preset(
             "noisy",

@@ -32,6 +32,7 @@ from guided_rl.experiments.algorithms import (
     ALGORITHMS,
     algorithm_kwargs,
     baseline_style,
+    split_for_own_teacher,
     student_kwargs,
 )
 from guided_rl.experiments.checkpoint import (
@@ -153,12 +154,11 @@ def _algorithm(config: TrainConfig, action_space: spaces.Space) -> tuple[type, d
             f"sac needs a continuous (Box) action space; {config.task} has {action_space}"
         )
     make = student_kwargs if get_method(config.regime).teacher else algorithm_kwargs
-    return make(
-        config.algo,
-        task_defaults(config.task),
-        isinstance(action_space, spaces.Discrete),
-        copy.deepcopy(config.algo_kwargs),  # SB3 adds keys to nested policy_kwargs in place
-    )
+    overrides = copy.deepcopy(config.algo_kwargs)  # SB3 adds keys to nested policy_kwargs in place
+    if config.teacher_steps:  # the teacher's own parameters are not the student's
+        overrides = split_for_own_teacher(config.algo, overrides)[0]
+    discrete = isinstance(action_space, spaces.Discrete)
+    return make(config.algo, task_defaults(config.task), discrete, overrides)
 
 
 def check_teacher(config: TrainConfig) -> None:
@@ -185,15 +185,12 @@ def check_teacher(config: TrainConfig) -> None:
 TEACHER_FOLDER = "teacher"
 """Where a ``distill`` run with ``teacher_steps`` trains its own teacher, inside its folder."""
 
-# The hyperparameters a run's own teacher shares with its student: the batch and the style.
-# The rest of ``--set`` is DAgger's (beta_decay, the student's learning rate and epochs).
-_SHARED_WITH_TEACHER = ("n_steps", "baseline_style")
-
 
 def own_teacher(config: TrainConfig) -> TrainConfig:
     """The ``full`` run that a ``distill`` config with ``teacher_steps`` trains first: the
-    same task, algorithm, history, seed and batch, with the algorithm's defaults otherwise."""
-    kwargs = {k: v for k, v in config.algo_kwargs.items() if k in _SHARED_WITH_TEACHER}
+    same task, algorithm, history, seed and batch, with its algorithm's part of ``--set``
+    (:func:`~guided_rl.experiments.algorithms.split_for_own_teacher`)."""
+    kwargs = split_for_own_teacher(config.algo, config.algo_kwargs)[1]
     return dataclasses.replace(
         config, regime="full", teacher=None, teacher_steps=None, steps=config.teacher_steps,
         algo_kwargs=kwargs,
