@@ -414,6 +414,8 @@ def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher
 
 
 def test_a_student_trains_its_own_teacher_first_and_a_restart_reuses_it(tmp_path):
+    from guided_rl.analysis.runs import find_runs
+    from guided_rl.experiments.lock import RunLock
     from guided_rl.experiments.train import TEACHER_FOLDER, own_teacher, train
 
     def argv(out):
@@ -436,7 +438,9 @@ def test_a_student_trains_its_own_teacher_first_and_a_restart_reuses_it(tmp_path
     # Killed after the teacher finished: the restart trains the student from the same teacher.
     twice = tmp_path / "twice"
     cfg = TrainConfig.load(once / "config.json")
-    train(own_teacher(cfg), twice / TEACHER_FOLDER)
+    with RunLock(twice):  # as the student holds its folder while its teacher trains
+        train(own_teacher(cfg), twice / TEACHER_FOLDER)
+    assert find_runs(tmp_path) == [once.resolve()], "a student's teacher is no run of its own"
     finished = (twice / TEACHER_FOLDER / "summary.json").stat().st_mtime_ns
     assert main(argv(twice)) == 0
     assert (twice / TEACHER_FOLDER / "summary.json").stat().st_mtime_ns == finished

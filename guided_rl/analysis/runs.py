@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.envs.registry import MUJOCO_TASKS, TASKS
+from guided_rl.experiments.lock import LOCK_NAME
 from guided_rl.methods import REGIMES, get_method
 
 __all__ = [
@@ -159,7 +160,8 @@ def find_runs(paths: list[str | Path] | str | Path) -> list[Path]:
     """Run folders under ``paths``, sorted and without duplicates.
 
     Each path may be one run folder or any tree of them (searched recursively; a run's own
-    subfolders, e.g. checkpoints, are not searched). Raises ``ValueError`` when a path does not
+    subfolders, e.g. checkpoints or a student's own teacher, are not searched, also before the
+    run has logged anything). Raises ``ValueError`` when a path does not
     exist or when no run folder is found at all.
     """
     if isinstance(paths, (str, Path)):
@@ -180,6 +182,10 @@ def find_runs(paths: list[str | Path] | str | Path) -> list[Path]:
             if _is_run(folder):
                 found.add(folder.resolve())
                 dirs[:] = []  # a run's subfolders hold checkpoints, not runs
+            elif (folder / LOCK_NAME).is_file():
+                # claimed by a run that has logged nothing yet: its subfolders are its own (a
+                # distill run's teacher, training first, is part of the student, not a run)
+                dirs[:] = []
             else:
                 dirs.sort()
     if not found:
