@@ -190,6 +190,7 @@ def test_reports_name_the_methods_and_compare_each_with_partial(tmp_path):
         "partial",
     )
     assert thesis_labels(ROCK, "trpo", "full")[1:] == ("TRPO", "full")
+    assert thesis_labels(ROCK, "recurrentppo", "guided")[1] == "RecurrentPPO-guided"
     for regime, seeds in (("partial", (0, 1)), ("asymmetric", (0, 1))):
         for seed in seeds:
             out = tmp_path / regime / f"seed{seed}"

@@ -22,6 +22,7 @@ from guided_rl.analysis.stats import (
     stratified_iqm,
     stratified_probability_of_improvement,
 )
+from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
 
 __all__ = ["aggregate_frame", "build_report", "normalised_scores", "table_frame"]
@@ -175,7 +176,7 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
         rows.append(
             {
                 "statistic": "probability_of_improvement",
-                "algorithm": algo.upper(),
+                "algorithm": algorithm_label(algo),
                 "regime": f"{regime}>{BASELINE_METHOD}",
                 "estimate": estimate,
                 "ci_low": low,

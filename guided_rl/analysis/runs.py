@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.envs.registry import MUJOCO_TASKS, TASKS
+from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.experiments.lock import LOCK_NAME
 from guided_rl.methods import REGIMES, get_method
 
@@ -81,14 +82,15 @@ def thesis_task(task_id: str) -> str:
 def thesis_labels(task_id: str, algo: str, regime: str) -> tuple[str, str, str]:
     """``(task, algorithm, observability)`` in the thesis's naming.
 
-    ``full`` -> observability ``full``, algorithm upper-case; ``partial`` -> ``partial``;
+    ``full`` -> observability ``full``, algorithm as reports name it (upper-case but
+    ``RecurrentPPO``); ``partial`` -> ``partial``;
     ``guided`` -> ``partial`` with algorithm ``<ALGO>-guided``; the other methods likewise
     (``PPO-asymmetric``, guided_rl/methods.py). Noisy-LunarLander's partial and guided runs are
     observability ``noisy``, as in the thesis's section 4.3.4.
     """
     method = get_method(regime)
     task = thesis_task(task_id)
-    algorithm = algo.upper() + method.label
+    algorithm = algorithm_label(algo) + method.label
     observability = method.test_view
     if task == "Noisy-LunarLander" and observability == "partial":
         observability = "noisy"

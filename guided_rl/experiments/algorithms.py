@@ -30,6 +30,9 @@ class AlgorithmSpec:
     """The policy alias the algorithm is built with."""
     history_length: int | None = None
     """Frames of history by default (``None``: the task's); a recurrent policy needs one."""
+    label: str | None = None
+    """The name in reports (``None``: the algorithm's name in capitals, as the thesis spells
+    COPOS, PPO, SAC, TRPO)."""
 
     def class_path(self, style: str | None = None) -> str:
         """The ``module:Class`` of ``style`` (``None``: the default style)."""
@@ -145,9 +148,16 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         _recurrent_ppo,
         policy="MlpLstmPolicy",
         history_length=1,
+        label="RecurrentPPO",
     ),
     "copos": AlgorithmSpec("guided_rl.algos.copos:COPOS", True, _copos),
 }
+
+
+def algorithm_label(algo: str) -> str:
+    """``algo`` as reports name it: ``COPOS``, ``TRPO``, ``RecurrentPPO``."""
+    spec = ALGORITHMS.get(algo)
+    return (spec.label if spec is not None else None) or algo.upper()
 
 
 #: the pseudo-hyperparameter (``--set baseline_style=sb3``) that picks an algorithm's class
