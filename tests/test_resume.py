@@ -112,27 +112,43 @@ def test_killed_distillation_resumes_to_identical_logs(tmp_path):
     check_kill_and_resume(tmp_path, argv, "distill")
 
 
-def check_kill_and_resume(tmp_path, argv, kind):
+def test_killed_while_its_own_teacher_trains_resumes_the_teacher_then_the_student(tmp_path):
+    """``--teacher-steps``: the kill hits the teacher; the same command resumes it, then trains
+    the student, and both log what an uninterrupted run logs."""
+    argv = [
+        "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "distill",
+        "--teacher-steps", "3000", "--steps", "1000", "--set", "n_steps=250",
+        "--set", "n_epochs=2", "--checkpoint-interval", "750", "--eval-interval", "1000",
+        "--eval-episodes", "2",
+    ]  # fmt: skip
+    check_kill_and_resume(tmp_path, argv, "own-teacher", part="teacher")
+
+
+def check_kill_and_resume(tmp_path, argv, kind, part=""):
+    """Kill ``argv``'s run after the first checkpoint of ``part`` (a subfolder: a student's own
+    teacher), resume it with the same command and compare every log with a reference run."""
     reference, killed = tmp_path / "reference", tmp_path / "killed"
     subprocess.run(grl(argv, reference), check=True, capture_output=True)
 
     proc = subprocess.Popen(grl(argv, killed), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 120
-    while not (killed / CHECKPOINT_NAME).exists():
+    while not (killed / part / CHECKPOINT_NAME).exists():
         assert proc.poll() is None, "the run ended before its first checkpoint"
         assert time.time() < deadline
         time.sleep(0.02)
     time.sleep(random.Random(kind).uniform(0.0, 1.0))  # a random point after a checkpoint
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert not (killed / "summary.json").exists(), "killed too late: the run had finished"
+    assert not (killed / part / "summary.json").exists(), "killed too late: it had finished"
 
     result = subprocess.run(grl(argv, killed), check=True, capture_output=True, text=True)
-    summary = json.loads((killed / "summary.json").read_text())
+    summary = json.loads((killed / part / "summary.json").read_text())
     assert summary["resumed_from_step"] > 0, result.stdout
-    for name in LOGS:
-        assert (killed / name).read_text() == (reference / name).read_text(), name
-    assert not (killed / CHECKPOINT_NAME).exists()  # a finished run keeps no checkpoint
+    for folder in {part, ""}:
+        for name in LOGS:
+            theirs, mine = reference / folder / name, killed / folder / name
+            assert mine.read_text() == theirs.read_text(), f"{folder}/{name}"
+        assert not (killed / folder / CHECKPOINT_NAME).exists()  # finished: no checkpoint
 
 
 ARGS = [
