@@ -347,6 +347,9 @@ def test_report_files(report):
     }
     assert ((iqm_rows.ci_low <= iqm_rows.estimate) & (iqm_rows.estimate <= iqm_rows.ci_high)).all()
     assert "min-max per task" in text
+    # RockSample's cells against its reference values (the registry's, computed)
+    assert "full-information optimum (exact) 22.41" in text
+    assert "| COPOS-guided partial | 30.50 | +21.93 | +12.50 | +8.09 |" in text
 
 
 def test_unfinished_runs_flagged(report):

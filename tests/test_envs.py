@@ -335,6 +335,21 @@ def test_rocksample_general_id_kwargs():
     assert len(set(generated.rock_positions)) == 5
 
 
+def test_rocksample_reference_values_by_hand_and_for_the_classic_layout():
+    from guided_rl.envs.rocksample import RockSampleEnv
+
+    # One rock below the start: sample it (+10 at t=1) and leave (+10 at t=3) when it is good,
+    # leave at once (+10 at t=1) when it is bad; each with probability 1/2.
+    tiny = RockSampleEnv(n=2, k=1, rock_positions=[(0, 0)], start=(0, 1))
+    assert tiny.exit_value() == pytest.approx(9.5)
+    assert tiny.full_information_value() == pytest.approx((10 * 0.95 + 10 * 0.95**3 + 9.5) / 2)
+    classic = RockSampleEnv(n=4, k=4)
+    assert classic.exit_value() == pytest.approx(8.57375)
+    assert classic.full_information_value() == pytest.approx(22.41, abs=0.005)  # issue 11
+    # 3 steps reach no exit, only rock (1, 3), sampled at t=2 when good
+    assert classic.full_information_value(horizon=3) == pytest.approx(0.5 * 10 * 0.95**2)
+
+
 def test_rocksample_ansi_render():
     env = gym.make("guided_rl/RockSample-4-4-v0", render_mode="ansi")
     env.reset(seed=0)

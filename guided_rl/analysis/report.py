@@ -22,6 +22,7 @@ from guided_rl.analysis.stats import (
     stratified_iqm,
     stratified_probability_of_improvement,
 )
+from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
 
@@ -243,12 +244,39 @@ def _task_section(
             cells += [_ours_cell(row), _thesis_cell(row)]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    lines += _references_section(task, rows)
     if task in figures:
         png, pdf = (Path(os.path.relpath(p, out)).as_posix() for p in figures[task])
         lines.append(f"![{task}: learning curve and entropy]({png})")
         lines.append("")
         lines.append(f"Figure: [{png}]({png}), [{pdf}]({pdf}).")
         lines.append("")
+    return lines
+
+
+def task_references(task: str) -> dict[str, float]:
+    """Reference values of a task, by its report name (``RockSample(4,4)``), from the task
+    registry; empty for a task without any."""
+    for spec in TASKS.values():
+        if spec.report_name == task and spec.references is not None:
+            return spec.references()
+    return {}
+
+
+def _references_section(task: str, rows: pd.DataFrame) -> list[str]:
+    """Our cells against the task's reference values: each cell's mean minus each value."""
+    references = task_references(task)
+    ours = rows[rows["n_seeds"] > 0]
+    if not references or ours.empty:
+        return []
+    listed = "; ".join(f"{label} {_num(value)}" for label, value in references.items())
+    lines = [f"Reference values: {listed}. Our cells' distance to each (mean minus value):", ""]
+    lines.append("| Cell | ours | " + " | ".join(references) + " |")
+    lines.append("|" + "---|" * (2 + len(references)))
+    for row in ours.itertuples():
+        gaps = " | ".join(f"{row.mean - value:+.2f}" for value in references.values())
+        lines.append(f"| {row.algorithm} {row.observability} | {_num(row.mean)} | {gaps} |")
+    lines.append("")
     return lines
 
 

@@ -12,6 +12,7 @@ records that it did (``config.json``, ``_meta.task_defaults``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -55,6 +56,9 @@ class Task:
     """The name reports and the thesis's tables use: ``RockSample(4,4)``, ``Hopper``."""
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keywords of the entry point (``gym.make`` options override them)."""
+    references: Callable[[], dict[str, float]] | None = None
+    """Reference values of the reported metric that reports set our cells against (label ->
+    value), computed when asked; ``None``: none known."""
 
     def registration(self) -> dict[str, Any]:
         """Keywords of ``gymnasium.register`` for this task."""
@@ -68,6 +72,27 @@ class Task:
 
 
 _ROCKSAMPLE = TaskDefaults(5000, metric="discounted_return")
+
+# The best POMDP solutions of the classic RockSample(4,4) (HSVI, SARSOP) score about 18 in the
+# planning literature, with the same layout and sensor (issue 11).
+_ROCKSAMPLE_POMDP_LITERATURE = {(4, 4): 18.0}
+
+
+def _rocksample_references(n: int, k: int) -> Callable[[], dict[str, float]]:
+    def references() -> dict[str, float]:
+        from guided_rl.envs.rocksample import RockSampleEnv
+
+        env = RockSampleEnv(n=n, k=k)
+        values = {"leaving East at once": env.exit_value()}
+        pomdp = _ROCKSAMPLE_POMDP_LITERATURE.get((n, k))
+        if pomdp is not None:
+            values["best POMDP solutions (literature, about)"] = pomdp
+        values["full-information optimum (exact)"] = env.full_information_value()
+        return values
+
+    return references
+
+
 _LUNAR = TaskDefaults(5000)
 _MUJOCO = TaskDefaults(2000)
 
@@ -81,6 +106,7 @@ TASKS: dict[str, Task] = {
             _ROCKSAMPLE,
             "RockSample(4,4)",
             {"n": 4, "k": 4},
+            _rocksample_references(4, 4),
         ),
         Task(
             "guided_rl/RockSample-5-7-v0",
@@ -89,6 +115,7 @@ TASKS: dict[str, Task] = {
             _ROCKSAMPLE,
             "RockSample(5,7)",
             {"n": 5, "k": 7},
+            _rocksample_references(5, 7),
         ),
         Task(
             "guided_rl/RockSample-v0",

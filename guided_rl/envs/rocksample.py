@@ -190,6 +190,39 @@ class RockSampleEnv(gym.Env):
         self._reading = _READ_NONE
         self._last_action: int | None = None
 
+    def full_information_value(self, gamma: float = 0.95, horizon: int = 100) -> float:
+        """Expected discounted return (``gamma``, the reported metric's) of the best policy that
+        sees the rock values: an upper bound for any agent of the POMDP.
+
+        Exact dynamic programming over the rover's cell and the set of good rocks not yet
+        sampled, ``horizon`` steps (the registered time limit), averaged over the ``2^k``
+        equally likely rock qualities. Checks, bad samples and bumps are never better than
+        moving on, so only moves, the exit and good samples are considered. RockSample(4,4):
+        22.41 (``tests/test_envs.py``).
+        """
+        n, k = self.n, self.k
+        masks = np.arange(1 << k)
+        value = np.zeros((n, n, 1 << k))  # value[x, y, good rocks left] with h steps to go
+        for _ in range(horizon):
+            east = np.full_like(value, _EXIT_REWARD)
+            east[:-1] = gamma * value[1:]
+            north, south, west = (np.full_like(value, _PENALTY) for _ in range(3))
+            north[:, :-1] = gamma * value[:, 1:]
+            south[:, 1:] = gamma * value[:, :-1]
+            west[1:] = gamma * value[:-1]
+            best = np.maximum(np.maximum(east, north), np.maximum(south, west))
+            for i, (x, y) in enumerate(self.rock_positions):
+                good = (masks >> i) & 1 == 1
+                sample = _GOOD_REWARD + gamma * value[x, y, masks & ~(1 << i)]
+                best[x, y] = np.where(good, np.maximum(best[x, y], sample), best[x, y])
+            value = best
+        return float(value[self.start].mean())
+
+    def exit_value(self, gamma: float = 0.95) -> float:
+        """Discounted return of leaving East at once: the first policy an agent that cannot
+        see the rocks learns (RockSample(4,4): ``10 * 0.95^3`` = 8.574)."""
+        return _EXIT_REWARD * gamma ** (self.n - 1 - self.start[0])
+
     @staticmethod
     def check_accuracy_for(d: float | np.ndarray) -> float | np.ndarray:
         """Probability ``(1 + 2^(-d/20)) / 2`` that a check at distance ``d`` reads correctly."""
