@@ -69,7 +69,7 @@ def test_presets_cover_the_thesis_tables():
     assert len(get_preset("table4.5").runs(seeds=1)) == 6 * 10
     scaled = get_preset("noisy").runs(seeds=3, steps_scale=0.01)
     assert len(scaled) == 6 and {r.steps for r in scaled} == {50_000}
-    assert set(PRESETS) == {"table4.4", "table4.5", "table4.6", "noisy"}
+    assert set(PRESETS) == {"table4.4", "table4.5", "table4.6", "noisy", "methods"}
 
 
 def test_unknown_preset_and_bad_scale(tmp_path, capsys):
