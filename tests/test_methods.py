@@ -236,7 +236,7 @@ def test_recurrentppo_learns_its_memory_on_one_frame_and_carries_it_through_test
     assert main(argv) == 0
     meta = json.loads((out / "config.json").read_text())["_meta"]
     assert meta["history"]["length"] == 1
-    assert meta["algorithm_class"].endswith(":RecurrentPPO")
+    assert meta["algorithm_class"].endswith(":FastRecurrentPPO")
     run = guided_rl.load(out)
     env = run.make_env()
     # The evaluation's episode, played by hand with the LSTM state carried from step to step.

@@ -13,12 +13,12 @@ from typing import Any
 
 import torch as th
 from gymnasium import spaces
-from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtractor
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
+from guided_rl.algos.fast_recurrent import FastRecurrentPolicy
 from guided_rl.algos.fast_sac import FastSACPolicy
 
 Slice = tuple[int, int]
@@ -136,14 +136,15 @@ class AsymmetricSACPolicy(FastSACPolicy):
         return data
 
 
-class AsymmetricRecurrentPolicy(RecurrentActorCriticPolicy):
+class AsymmetricRecurrentPolicy(FastRecurrentPolicy):
     """sb3-contrib's ``MlpLstmPolicy`` (RecurrentPPO) with the actor's LSTM on the actor part
     and the critic's own LSTM (or, with ``enable_critic_lstm=False``, its linear layer) on the
     critic part: the critic's memory integrates the privileged part over the episode.
 
     The other arguments are those of
     :class:`sb3_contrib.common.recurrent.policies.RecurrentActorCriticPolicy`; the features
-    extractor is never shared and the LSTM cannot be.
+    extractor is never shared and the LSTM cannot be. Training runs the LSTMs over whole
+    sequences (:class:`~guided_rl.algos.fast_recurrent.FastRecurrentPolicy`) in either style.
 
     Args:
         actor_input: ``(start, stop)`` of the observation the actor's LSTM reads.

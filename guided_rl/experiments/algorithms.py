@@ -142,10 +142,17 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         _sac,
         {"fast": "guided_rl.algos.fast_sac:FastSAC", "sb3": "stable_baselines3:SAC"},
     ),
+    # baseline_style "fast" (default): the LSTMs run over whole sequences in training, forward
+    # passes bit-identical, gradients up to rounding (guided_rl/algos/fast_recurrent.py);
+    # "sb3": sb3-contrib's own class.
     "recurrentppo": AlgorithmSpec(
         "sb3_contrib:RecurrentPPO",
         True,
         _recurrent_ppo,
+        {
+            "fast": "guided_rl.algos.fast_recurrent:FastRecurrentPPO",
+            "sb3": "sb3_contrib:RecurrentPPO",
+        },
         policy="MlpLstmPolicy",
         history_length=1,
         label="RecurrentPPO",

@@ -26,7 +26,18 @@ COPOS_REPRODUCTION = {"mode": "safe"}
 # COPOS and TRPO collect the thesis's batch (5000 or 2000 steps) with 5 environments of
 # batch/5 steps each: the same batch and iterations, about twice the rate of one environment
 # (docs/experiments.md). --n-envs 1 --set n_steps=BATCH is the thesis's single environment.
-BATCH_ENVS = {"copos": 5, "trpo": 5}
+# RecurrentPPO (beyond the thesis) collects PPO's 2048 with 8 environments of 256 steps: its
+# LSTM steps all of them in one call, about twice the rate of one (docs/speed.md).
+BATCH_ENVS = {"copos": 5, "trpo": 5, "recurrentppo": 8}
+
+
+def algorithm_batch(algo: str, task: str) -> int:
+    """Steps per iteration of ``algo`` on ``task`` by default: the task's on-policy batch for
+    COPOS and TRPO (appendix A), PPO's 2048 for PPO and RecurrentPPO."""
+    from guided_rl.experiments.algorithms import ALGORITHMS
+
+    defaults = task_defaults(task)
+    return int(ALGORITHMS[algo].defaults(defaults, False).get("n_steps", defaults.on_policy_batch))
 
 
 @dataclass(frozen=True)
@@ -47,7 +58,7 @@ class Cell:
         n = self.n_envs if n_envs is None else n_envs
         kwargs = dict(self.algo_kwargs)
         if self.n_envs > 1 and n > 1:
-            batch = task_defaults(task).on_policy_batch
+            batch = algorithm_batch(self.algo, task)
             if batch % n:
                 raise ValueError(f"--n-envs {n} does not divide the batch {batch} of {task}")
             kwargs["n_steps"] = batch // n
