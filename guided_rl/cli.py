@@ -327,13 +327,13 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
 
 def _dry_run(runs, args: argparse.Namespace) -> int:
     """List a sweep's runs and project its cost from rates measured on this machine."""
-    from guided_rl.experiments.cost import project, rate_config, rate_key, steps_to_train
+    from guided_rl.experiments.cost import project, steps_to_train
 
     todo = [(run, steps_to_train(run.config, run.out)) for run in runs]
     for run, steps in todo:
-        taught = run.config.teacher_steps or 0
+        taught = run.config.teacher_steps
         teacher = f" (+{taught} teacher)" if taught else ""
-        left = "" if steps == run.config.steps + taught else f"  ({steps} to train)"
+        left = "" if steps == run.config.steps_with_own_teacher else f"  ({steps} to train)"
         print(f"{run.name}  steps={run.config.steps}{teacher}{left}  -> {run.out}")
     if args.no_cost:
         return 0
@@ -342,10 +342,9 @@ def _dry_run(runs, args: argparse.Namespace) -> int:
     print(f"{len(runs)} runs, {len(pending)} to train")
     for key, rate in cost.rates.items():
         setting = json.loads(key)
-        count = sum(1 for config, _ in pending if rate_key(rate_config(config)) == key)
         print(
             f"  {setting['task']} {setting['algo']} {setting['regime']}: {rate:,.0f} steps/s"
-            f" on one core, {count} run(s)"
+            f" on one core, {cost.runs[key]} run(s)"
         )
     print(
         f"projected cost: {cost.core_hours:.3g} core-hours, about "
@@ -360,7 +359,7 @@ def _presets(args: argparse.Namespace, argv: list[str]) -> int:
 
     for preset in PRESETS.values():
         runs = preset.runs()
-        total_steps = sum(c.steps + (c.teacher_steps or 0) for c in runs)
+        total_steps = sum(c.steps_with_own_teacher for c in runs)
         print(
             f"{preset.name:<10} {len(runs):>5} runs, {total_steps / 1e9:.2f}G steps  "
             f"{preset.description}"

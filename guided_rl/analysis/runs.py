@@ -29,7 +29,6 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.envs.registry import MUJOCO_TASKS, TASKS
-from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.experiments.lock import LOCK_NAME
 from guided_rl.methods import REGIMES, get_method
 
@@ -88,6 +87,8 @@ def thesis_labels(task_id: str, algo: str, regime: str) -> tuple[str, str, str]:
     (``PPO-asymmetric``, guided_rl/methods.py). Noisy-LunarLander's partial and guided runs are
     observability ``noisy``, as in the thesis's section 4.3.4.
     """
+    from guided_rl.experiments.algorithms import algorithm_label  # imports torch: lazily
+
     method = get_method(regime)
     task = thesis_task(task_id)
     algorithm = algorithm_label(algo) + method.label

@@ -98,6 +98,11 @@ class TrainConfig:
     def __post_init__(self) -> None:
         self.validate()
 
+    @property
+    def steps_with_own_teacher(self) -> int:
+        """Steps this run trains: its own, plus its own teacher's (``teacher_steps``)."""
+        return self.steps + (self.teacher_steps or 0)
+
     # ------------------------------------------------------------------ validation
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad field."""

@@ -13,7 +13,7 @@ import json
 import os
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -107,6 +107,8 @@ class Cost:
     """rate key -> steps/s"""
     measured: int
     """how many rates were measured now (the others came from the cache)"""
+    runs: dict[str, int] = field(default_factory=dict)
+    """rate key -> how many of the projected runs train at that rate"""
 
     def wall_hours(self, workers: int) -> float:
         usable = max(1, min(workers, os.cpu_count() or 1))
@@ -126,13 +128,15 @@ def project(
 ) -> Cost:
     """Core-hours of ``runs`` (config, steps still to train), measuring each distinct setting
     once unless this machine's cache has it (each at the rate of :func:`rate_config`)."""
-    runs = [(rate_config(c), steps) for c, steps in runs]
+    measured_as = [(rate_config(c), steps) for c, steps in runs]
+    keyed = [(rate_key(c), c, steps) for c, steps in measured_as]
     book = _load()
     here = book.setdefault(machine(), {})
     rates: dict[str, float] = {}
+    counts: dict[str, int] = {}
     measured = 0
-    for config, _ in runs:
-        key = rate_key(config)
+    for key, config, _ in keyed:
+        counts[key] = counts.get(key, 0) + 1
         if key in rates:
             continue
         if key not in here or remeasure:
@@ -141,8 +145,8 @@ def project(
             measured += 1
             _store(book)
         rates[key] = float(here[key])
-    seconds = sum(steps / rates[rate_key(config)] for config, steps in runs)
-    return Cost(core_hours=seconds / 3600.0, rates=rates, measured=measured)
+    seconds = sum(steps / rates[key] for key, _, steps in keyed)
+    return Cost(core_hours=seconds / 3600.0, rates=rates, measured=measured, runs=counts)
 
 
 def steps_to_train(config: TrainConfig, out: Path) -> int:

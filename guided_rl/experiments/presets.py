@@ -207,6 +207,13 @@ COMPARED_METHODS = (
 )  # fmt: skip
 
 
+def _cell(algo: str, regime: str, seeds: int = 50) -> Cell:
+    """One cell with the presets' settings for ``algo``: COPOS in safe mode, the batch split
+    over :data:`BATCH_ENVS` environments."""
+    kwargs = dict(COPOS_REPRODUCTION) if algo == "copos" else {}
+    return Cell(algo, regime, seeds, kwargs, BATCH_ENVS.get(algo, 1))
+
+
 def _cells(
     full: tuple[str, ...],
     partial: tuple[str, ...],
@@ -214,15 +221,10 @@ def _cells(
     seeds: dict[str, int] | None = None,
 ) -> tuple[Cell, ...]:
     seeds = seeds or {}
-
-    def cell(algo: str, regime: str) -> Cell:
-        kwargs = dict(COPOS_REPRODUCTION) if algo == "copos" else {}
-        return Cell(algo, regime, seeds.get(algo, 50), kwargs, BATCH_ENVS.get(algo, 1))
-
     return tuple(
-        [cell(a, "full") for a in full]
-        + [cell(a, "partial") for a in partial]
-        + [cell(a, "guided") for a in guided]
+        _cell(algo, regime, seeds.get(algo, 50))
+        for regime, algos in (("full", full), ("partial", partial), ("guided", guided))
+        for algo in algos
     )
 
 
@@ -268,14 +270,8 @@ PRESETS: dict[str, Preset] = {
                 "guided_rl/Hopper-POMDP-v0": 1_000_000,
                 "guided_rl/LunarLander-POMDP-v0": 5_000_000,
             },
-            tuple(
-                Cell(algo, regime, 5, kwargs, BATCH_ENVS.get(algo, 1))
-                for algo, regimes, kwargs in (
-                    ("copos", COMPARED_METHODS, COPOS_REPRODUCTION),
-                    ("recurrentppo", ("partial", "guided"), {}),
-                )
-                for regime in regimes
-            ),
+            tuple(_cell("copos", regime, 5) for regime in COMPARED_METHODS)
+            + tuple(_cell("recurrentppo", regime, 5) for regime in ("partial", "guided")),
             # the MuJoCo layout of table 4.5, so that the partial cells are its cells
             task_env_kwargs={"guided_rl/Hopper-POMDP-v0": {"version": "v4"}},
             teacher_share=0.5,
