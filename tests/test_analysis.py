@@ -349,7 +349,39 @@ def test_report_files(report):
     assert "min-max per task" in text
     # RockSample's cells against its reference values (the registry's, computed)
     assert "full-information optimum (exact) 22.41" in text
-    assert "| COPOS-guided partial | 30.50 | +21.93 | +12.50 | +8.09 |" in text
+    assert "| COPOS-guided partial | 30.50 | +21.93 | +12.50 | +8.09 | none |" in text
+
+
+def test_report_counts_the_seeds_that_ended_at_a_reference_value(tmp_path):
+    """Two of three partial runs settle on RockSample's exit policy (8.57375 every episode);
+    the report says so per cell, so a reader sees a bimodal cell for what it is."""
+    exit_value = 10 * 0.95**3
+    for seed, value in enumerate((exit_value, 13.0, exit_value)):
+        make_run(
+            tmp_path,
+            f"p{seed}",
+            ROCK,
+            "copos",
+            "partial",
+            seed,
+            returns=np.full(50, 1.0),
+            discounted=np.full(50, value),
+        )
+    make_run(
+        tmp_path,
+        "g0",
+        ROCK,
+        "copos",
+        "guided",
+        0,
+        returns=np.full(50, 1.0),
+        discounted=np.full(50, exit_value + 0.01),
+    )
+    text = build_report([tmp_path], tmp_path / "out", n_boot=50).read_text()
+    assert (
+        "| COPOS partial | 10.05 | +1.48 | -7.95 | -12.36 | 2 of 3 leaving East at once |" in text
+    )
+    assert "| COPOS-guided partial | 8.58 | +0.01 | -9.42 | -13.83 | none |" in text
 
 
 def test_unfinished_runs_flagged(report):

@@ -244,7 +244,7 @@ def _task_section(
             cells += [_ours_cell(row), _thesis_cell(row)]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines += _references_section(task, rows)
+    lines += _references_section(task, rows, task_runs)
     if task in figures:
         png, pdf = (Path(os.path.relpath(p, out)).as_posix() for p in figures[task])
         lines.append(f"![{task}: learning curve and entropy]({png})")
@@ -263,19 +263,41 @@ def task_references(task: str) -> dict[str, float]:
     return {}
 
 
-def _references_section(task: str, rows: pd.DataFrame) -> list[str]:
-    """Our cells against the task's reference values: each cell's mean minus each value."""
+# A seed whose last-40 mean lies this close to a reference value ended at it: the exit policy
+# of RockSample scores 8.57375 in every episode, so a run that took it matches to the digit.
+AT_REFERENCE = 1e-3
+
+
+def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
+    """Our cells against the task's reference values: each cell's mean minus each value, and
+    how many of the cell's seeds ended at a value (a run that settled on that policy)."""
     references = task_references(task)
     ours = rows[rows["n_seeds"] > 0]
     if not references or ours.empty:
         return []
     listed = "; ".join(f"{label} {_num(value)}" for label, value in references.items())
-    lines = [f"Reference values: {listed}. Our cells' distance to each (mean minus value):", ""]
-    lines.append("| Cell | ours | " + " | ".join(references) + " |")
-    lines.append("|" + "---|" * (2 + len(references)))
+    lines = [
+        f"Reference values: {listed}. Our cells' distance to each (mean minus value), and the "
+        f"seeds whose last-{LAST_N} mean ended at one (within {AT_REFERENCE:g}):",
+        "",
+    ]
+    lines.append("| Cell | ours | " + " | ".join(references) + " | seeds at a value |")
+    lines.append("|" + "---|" * (3 + len(references)))
     for row in ours.itertuples():
         gaps = " | ".join(f"{row.mean - value:+.2f}" for value in references.values())
-        lines.append(f"| {row.algorithm} {row.observability} | {_num(row.mean)} | {gaps} |")
+        cell = runs[
+            (runs["algorithm"] == row.algorithm) & (runs["observability"] == row.observability)
+        ]
+        last40 = cell["last40"].dropna().to_numpy(float)
+        at = [
+            f"{int(np.sum(np.abs(last40 - value) <= AT_REFERENCE))} of {len(last40)} {label}"
+            for label, value in references.items()
+            if np.any(np.abs(last40 - value) <= AT_REFERENCE)
+        ]
+        lines.append(
+            f"| {row.algorithm} {row.observability} | {_num(row.mean)} | {gaps} | "
+            f"{'; '.join(at) or 'none'} |"
+        )
     lines.append("")
     return lines
 
