@@ -15,7 +15,9 @@ __all__ = ["CLASSIC_LAYOUTS", "EAST", "NORTH", "SAMPLE", "SOUTH", "WEST", "RockS
 NORTH, EAST, SOUTH, WEST, SAMPLE = 0, 1, 2, 3, 4
 """Action indices; ``5 + i`` checks rock ``i``."""
 
-# Classic layouts of the literature (Smith & Simmons 2004): (start, rocks).
+# Classic layouts of the literature (Smith & Simmons 2004): (start, rocks). The thesis's own
+# layouts are not recoverable: gym-pomdp, which it ran, never had a (4,4) or (5,7) layout, so
+# its authors added theirs; its exit values only fix the start column, x = 0 (docs/results.md).
 CLASSIC_LAYOUTS: dict[tuple[int, int], tuple[tuple[int, int], tuple[tuple[int, int], ...]]] = {
     (4, 4): ((0, 2), ((3, 1), (2, 1), (1, 3), (1, 0))),
     (5, 7): ((0, 2), ((1, 0), (2, 1), (1, 2), (2, 2), (4, 2), (0, 3), (3, 4))),
