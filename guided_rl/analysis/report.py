@@ -289,11 +289,11 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
             (runs["algorithm"] == row.algorithm) & (runs["observability"] == row.observability)
         ]
         last40 = cell["last40"].dropna().to_numpy(float)
-        at = [
-            f"{int(np.sum(np.abs(last40 - value) <= AT_REFERENCE))} of {len(last40)} {label}"
+        counts = {
+            label: int(np.sum(np.abs(last40 - value) <= AT_REFERENCE))
             for label, value in references.items()
-            if np.any(np.abs(last40 - value) <= AT_REFERENCE)
-        ]
+        }
+        at = [f"{n} of {len(last40)} {label}" for label, n in counts.items() if n]
         lines.append(
             f"| {row.algorithm} {row.observability} | {_num(row.mean)} | {gaps} | "
             f"{'; '.join(at) or 'none'} |"

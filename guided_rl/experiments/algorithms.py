@@ -52,6 +52,11 @@ class AlgorithmSpec:
         module, name = self.class_path(style).split(":")
         return getattr(__import__(module, fromlist=[name]), name)
 
+    def batch(self, task: TaskDefaults, discrete: bool = False) -> int:
+        """Steps per iteration by default: the algorithm's ``n_steps`` (PPO's 2048), else the
+        task's on-policy batch (COPOS and TRPO, appendix A)."""
+        return int(self.defaults(task, discrete).get("n_steps", task.on_policy_batch))
+
 
 def _ppo(task: TaskDefaults, discrete: bool) -> dict[str, Any]:
     # Table A.2: 2048 steps, 32 minibatches, clip 0.2, GAE 0.99/0.95, 10 epochs, lr 3e-4; 64x64 tanh.
@@ -272,12 +277,13 @@ def student_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dic
             raise ValueError(f"distill: {key} is set by grl, not by --set; {hint}")
         if key not in accepted:
             raise ValueError(f"distill (DAgger) has no parameter {key!r}{did_you_mean(key, accepted)}")
-    teacher = ALGORITHMS[algo].defaults(task, discrete)
+    spec = ALGORITHMS[algo]
+    teacher = spec.defaults(task, discrete)
     net = teacher.get("policy_kwargs", {}).get("net_arch", [32, 32])
     actor = list(net["pi"] if isinstance(net, dict) else net)
     activation = teacher.get("policy_kwargs", {}).get("activation_fn", nn.Tanh)
     kwargs: dict[str, Any] = dict(
-        n_steps=teacher.get("n_steps", task.on_policy_batch),
+        n_steps=spec.batch(task, discrete),
         policy_kwargs=dict(net_arch=dict(pi=actor, vf=[]), activation_fn=activation),
     )
     kwargs.update(overrides)

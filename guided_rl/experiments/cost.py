@@ -13,6 +13,7 @@ import json
 import os
 import platform
 import time
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -128,15 +129,13 @@ def project(
 ) -> Cost:
     """Core-hours of ``runs`` (config, steps still to train), measuring each distinct setting
     once unless this machine's cache has it (each at the rate of :func:`rate_config`)."""
-    measured_as = [(rate_config(c), steps) for c, steps in runs]
-    keyed = [(rate_key(c), c, steps) for c, steps in measured_as]
+    keyed = [(rate_key(c), c, steps) for c, steps in ((rate_config(c), s) for c, s in runs)]
+    counts = Counter(key for key, _, _ in keyed)
     book = _load()
     here = book.setdefault(machine(), {})
     rates: dict[str, float] = {}
-    counts: dict[str, int] = {}
     measured = 0
     for key, config, _ in keyed:
-        counts[key] = counts.get(key, 0) + 1
         if key in rates:
             continue
         if key not in here or remeasure:
@@ -146,7 +145,7 @@ def project(
             _store(book)
         rates[key] = float(here[key])
     seconds = sum(steps / rates[key] for key, _, steps in keyed)
-    return Cost(core_hours=seconds / 3600.0, rates=rates, measured=measured, runs=counts)
+    return Cost(core_hours=seconds / 3600.0, rates=rates, measured=measured, runs=dict(counts))
 
 
 def steps_to_train(config: TrainConfig, out: Path) -> int:

@@ -36,8 +36,7 @@ def algorithm_batch(algo: str, task: str) -> int:
     COPOS and TRPO (appendix A), PPO's 2048 for PPO and RecurrentPPO."""
     from guided_rl.experiments.algorithms import ALGORITHMS
 
-    defaults = task_defaults(task)
-    return int(ALGORITHMS[algo].defaults(defaults, False).get("n_steps", defaults.on_policy_batch))
+    return ALGORITHMS[algo].batch(task_defaults(task))
 
 
 @dataclass(frozen=True)
