@@ -8,19 +8,24 @@ import sys
 
 import gymnasium as gym
 import numpy as np
+import pandas as pd
 import pytest
 import torch as th
 from gymnasium import spaces
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
+from stable_baselines3.common.monitor import Monitor
 
 from guided_rl.algos.baselines import BaselinesPPO, BaselinesTRPO, RunningObsFilter
 from guided_rl.experiments.algorithms import algorithm_kwargs
+from guided_rl.experiments.logging import RunLogger
 from guided_rl.experiments.tasks import task_defaults
 
 
 class LinearReward(gym.Env):
     """3-dim actions, reward −|a − target|², observations far from 0 (the filter matters)."""
+
+    include_flag = False  # what RunLogger asks of a task's history wrapper
 
     def __init__(self, reward_scale: float = 1.0):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32)
@@ -112,6 +117,18 @@ def test_ppo_scales_rewards_and_logs_them_unscaled():
     assert stored.mean() < 5.0  # raw rewards are ~ −1000 per step
     assert model.return_rms.count > 512  # updated every step
     assert float(model.policy.features_extractor.obs_count) == pytest.approx(1e-4 + 512)
+
+
+def test_ppo_logs_the_task_rewards_not_the_scaled_ones(tmp_path):
+    env = Monitor(LinearReward(reward_scale=1000.0))
+    model = BaselinesPPO("MlpPolicy", env, n_steps=256, batch_size=64, seed=0)
+    model.learn(512, callback=RunLogger(tmp_path, lambda: 0.0))
+    logged = pd.read_csv(tmp_path / "episodes.csv")["return"].to_numpy()
+    raw = np.asarray(env.get_episode_rewards())  # Monitor sits below the scaling
+    assert len(logged) == len(raw) == 512 // 20
+    np.testing.assert_allclose(logged, raw, rtol=1e-5)
+    assert logged.max() < -100.0  # about -1000 per step; scaled rewards are within ±10
+    assert np.abs(model.rollout_buffer.rewards).max() <= 10.0  # while it trained on scaled ones
 
 
 @pytest.mark.parametrize("algo", ["trpo", "ppo"])

@@ -260,12 +260,19 @@ class _ScaledRewards(VecEnvWrapper):
     def __init__(self, venv: VecEnv, owner: BaselinesPPO):
         super().__init__(venv)
         self.owner = owner
+        self._original_rewards = np.zeros(venv.num_envs)
 
     def reset(self):
         return self.venv.reset()
 
+    def get_original_reward(self) -> np.ndarray:
+        """The last step's rewards before scaling (``VecNormalize``'s name for it): what
+        :class:`~guided_rl.experiments.logging.RunLogger` writes to ``episodes.csv``."""
+        return self._original_rewards.copy()
+
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
+        self._original_rewards = np.asarray(rewards, dtype=float)
         o = self.owner
         o.discounted_returns = o.discounted_returns * o.gamma + rewards
         o.return_rms.update(o.discounted_returns)

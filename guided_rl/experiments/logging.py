@@ -155,7 +155,7 @@ class RunLogger(BaseCallback):
             self._next_progress = self.progress_interval
 
     def _on_step(self) -> bool:
-        rewards = np.asarray(self.locals["rewards"], dtype=float)
+        rewards = np.asarray(self._task_rewards(), dtype=float)
         dones = self.locals["dones"]
         infos = self.locals["infos"]
         self._ret += rewards
@@ -187,6 +187,15 @@ class RunLogger(BaseCallback):
             full_share = getattr(buffer, "full_share", self._p_full())
             self._write_progress(recent, self.num_timesteps // self.progress_interval, full_share)
         return True
+
+    def _task_rewards(self):
+        """This step's rewards as the task paid them: an algorithm that trains on scaled
+        rewards (PPO behind reward normalisation) collects from an env that keeps the originals
+        (``get_original_reward``, as SB3's ``VecNormalize``); the logs never show the scaled ones."""
+        env = self.locals.get("env")
+        if getattr(type(env), "get_original_reward", None) is not None:
+            return env.get_original_reward()
+        return self.locals["rewards"]
 
     def _on_rollout_end(self) -> None:
         if not self.on_policy:
