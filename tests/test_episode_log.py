@@ -24,8 +24,13 @@ SMALL = {
 @pytest.mark.parametrize("algo", sorted(SMALL))
 def test_logged_returns_are_the_tasks_returns(tmp_path, algo):
     config = TrainConfig(
-        task="guided_rl/Hopper-POMDP-v0", algo=algo, regime="guided", steps=512, seed=1,
-        n_envs=2, algo_kwargs=SMALL[algo],
+        task="guided_rl/Hopper-POMDP-v0",
+        algo=algo,
+        regime="guided",
+        steps=512,
+        seed=1,
+        n_envs=2,
+        algo_kwargs=SMALL[algo],
     )
     venv, model, guidance, _, _ = build(config)
     model.learn(config.steps, callback=[guidance, RunLogger(tmp_path, lambda: 0.0)])
