@@ -384,6 +384,26 @@ def test_report_counts_the_seeds_that_ended_at_a_reference_value(tmp_path):
     assert "| COPOS-guided partial | 8.58 | +0.01 | -9.42 | -13.83 | none |" in text
 
 
+def test_reference_values_follow_the_runs_rocksample_layout(tmp_path):
+    """Runs on another layout are set against that layout's optimum, and not against the
+    literature's POMDP value, which is known for the classic layout only."""
+    from guided_rl.envs.rocksample import RockSampleEnv
+
+    layout = {"rock_positions": [[1, 1], [0, 0], [2, 3], [1, 3]], "start": [0, 1]}
+    folder = make_run(tmp_path, "other", ROCK, "copos", "full", 0, returns=np.full(50, 12.0))
+    config = json.loads((folder / "config.json").read_text())
+    (folder / "config.json").write_text(json.dumps({**config, "env_kwargs": layout}))
+    optimum = RockSampleEnv(4, 4, **layout).full_information_value()
+    assert abs(optimum - RockSampleEnv(4, 4).full_information_value()) > 0.1
+    text = build_report([tmp_path], tmp_path / "out", n_boot=50).read_text()
+    assert f"full-information optimum (exact) {optimum:.2f}" in text
+    assert "best POMDP solutions" not in text
+
+    make_run(tmp_path, "classic", ROCK, "copos", "full", 1, returns=np.full(50, 12.0))
+    text = build_report([tmp_path], tmp_path / "out2", n_boot=50).read_text()
+    assert "Reference values: not given, the runs of RockSample(4,4) differ" in text
+
+
 def test_unfinished_runs_flagged(report):
     text = report.read_text()
     assert "1 unfinished" in text

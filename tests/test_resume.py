@@ -11,7 +11,7 @@ import time
 import pytest
 
 from guided_rl.cli import main
-from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
+from guided_rl.experiments.checkpoint import CHECKPOINT_NAME, read_checkpoint, write_checkpoint
 
 # RockSample, 5000 steps in iterations of 250, a checkpoint every 750, evaluations every 1000
 ON_POLICY = [
@@ -187,6 +187,23 @@ def _interrupted_run(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     return out
+
+
+def test_a_checkpoint_of_other_code_names_the_commit_that_wrote_it(tmp_path, capsys):
+    out = _interrupted_run(tmp_path)
+    checkpoint = read_checkpoint(out / CHECKPOINT_NAME)
+    rngs = checkpoint["envs"][0]["replay"]["rng_states"]  # the task's generators
+    rngs["env.older_wrapper._np_random"] = rngs.pop(next(iter(rngs)))  # another env stack
+    write_checkpoint(out / CHECKPOINT_NAME, checkpoint)
+    config = json.loads((out / "config.json").read_text())
+    config["_meta"]["system"]["git_commit"] = "0123456789abcdef"
+    (out / "config.json").write_text(json.dumps(config))
+    episodes = (out / "episodes.csv").read_bytes()
+    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "no random generator at ['env.older_wrapper._np_random']" in err
+    assert "started by guided_rl commit 0123456789ab" in err
+    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
 
 
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):

@@ -6,6 +6,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -254,12 +255,12 @@ def _task_section(
     return lines
 
 
-def task_references(task: str) -> dict[str, float]:
+def task_references(task: str, env_kwargs: dict | None = None) -> dict[str, float]:
     """Reference values of a task, by its report name (``RockSample(4,4)``), from the task
-    registry; empty for a task without any."""
+    registry, for runs made with ``env_kwargs``; empty for a task without any."""
     for spec in TASKS.values():
         if spec.report_name == task and spec.references is not None:
-            return spec.references()
+            return spec.references(dict(env_kwargs or {}))
     return {}
 
 
@@ -271,8 +272,15 @@ AT_REFERENCE = 1e-3
 def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
     """Our cells against the task's reference values: each cell's mean minus each value, and
     how many of the cell's seeds ended at a value (a run that settled on that policy)."""
-    references = task_references(task)
     ours = rows[rows["n_seeds"] > 0]
+    options = sorted(set(runs["env_kwargs"])) if "env_kwargs" in runs else ["{}"]
+    if len(options) > 1 and task_references(task):
+        return [
+            f"Reference values: not given, the runs of {task} differ in their task options "
+            f"({'; '.join(options)}).",
+            "",
+        ]
+    references = task_references(task, json.loads(options[0]) if options else {})
     if not references or ours.empty:
         return []
     listed = "; ".join(f"{label} {_num(value)}" for label, value in references.items())

@@ -350,6 +350,8 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "episodes": len(episodes),
         "last40": float(np.mean(values[-LAST_N:])) if len(values) else float("nan"),
         "variant": run_variant(config),
+        # the task's options (a RockSample layout moves its reference values), as sorted JSON
+        "env_kwargs": json.dumps(config.get("env_kwargs") or {}, sort_keys=True),
         # Of the last session only when the run was resumed (from ``resumed_from_step``).
         "wall_minutes": float(summary.get("wall_time_s") or np.nan) / 60.0,
         "resumed_from_step": float(summary.get("resumed_from_step") or np.nan),

@@ -56,9 +56,10 @@ class Task:
     """The name reports and the thesis's tables use: ``RockSample(4,4)``, ``Hopper``."""
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Keywords of the entry point (``gym.make`` options override them)."""
-    references: Callable[[], dict[str, float]] | None = None
+    references: Callable[[dict[str, Any]], dict[str, float]] | None = None
     """Reference values of the reported metric that reports set our cells against (label ->
-    value), computed when asked; ``None``: none known."""
+    value), computed when asked for the runs' ``env_kwargs`` (a value that depends on an option,
+    RockSample's layout, follows it); ``None``: none known."""
 
     def registration(self) -> dict[str, Any]:
         """Keywords of ``gymnasium.register`` for this task."""
@@ -78,14 +79,20 @@ _ROCKSAMPLE = TaskDefaults(5000, metric="discounted_return")
 _ROCKSAMPLE_POMDP_LITERATURE = {(4, 4): 18.0}
 
 
-def _rocksample_references(n: int, k: int) -> Callable[[], dict[str, float]]:
-    def references() -> dict[str, float]:
+# The options that move RockSample's reference values: another layout has another optimum, and
+# the literature's POMDP value is known for the classic layout only.
+_ROCKSAMPLE_LAYOUT_OPTIONS = ("rock_positions", "start", "distance", "layout_seed")
+
+
+def _rocksample_references(n: int, k: int) -> Callable[[dict[str, Any]], dict[str, float]]:
+    def references(options: dict[str, Any]) -> dict[str, float]:
         from guided_rl.envs.rocksample import RockSampleEnv
 
-        env = RockSampleEnv(n=n, k=k)
+        layout = {key: options[key] for key in _ROCKSAMPLE_LAYOUT_OPTIONS if key in options}
+        env = RockSampleEnv(n=n, k=k, **layout)
         values = {"leaving East at once": env.exit_value()}
         pomdp = _ROCKSAMPLE_POMDP_LITERATURE.get((n, k))
-        if pomdp is not None:
+        if pomdp is not None and not layout:
             values["best POMDP solutions (literature, about)"] = pomdp
         values["full-information optimum (exact)"] = env.full_information_value()
         return values

@@ -574,10 +574,26 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
     return summary
 
 
+def _started_by_other_code(out: Path) -> str:
+    """``"; the run was started by guided_rl commit X, this is Y: ..."`` when the run folder's
+    code differs from this one (a checkpoint holds the env stack of the code that wrote it)."""
+    try:
+        meta = json.loads((out / "config.json").read_text()).get("_meta") or {}
+    except (OSError, ValueError):
+        return ""
+    started = (meta.get("system") or {}).get("git_commit")
+    here = system_info()["git_commit"]
+    if not started or started == here:
+        return ""
+    return (
+        f"; the run was started by guided_rl commit {started[:12]} and this is "
+        f"{(here or 'an unknown commit')[:12]}: resume it with the code that started it"
+    )
+
+
 def _resume(model, venv, checkpoint, out: Path, logger, evaluation, checkpointer):
-    """Load a checkpoint into freshly built objects."""
-    for name, rows in checkpoint["rows"].items():
-        truncate_csv(out / name, rows)
+    """Load a checkpoint into freshly built objects (the logs are cut back to it only once
+    everything has loaded: a checkpoint that does not fit leaves the folder as it was)."""
     # force_reset=False keeps the pending observation: the restored envs continue from it.
     model = type(model).load(
         io.BytesIO(checkpoint["model"]), env=venv, device="cpu", force_reset=False
@@ -589,7 +605,12 @@ def _resume(model, venv, checkpoint, out: Path, logger, evaluation, checkpointer
             f"checkpoint has {len(checkpoint['envs'])} envs, the config {venv.num_envs}"
         )
     for env, state in zip(venv.envs, checkpoint["envs"]):
-        restore_env_state(env, state)
+        try:
+            restore_env_state(env, state)
+        except ValueError as error:
+            raise ValueError(f"{error}{_started_by_other_code(out)}") from None
+    for name, rows in checkpoint["rows"].items():
+        truncate_csv(out / name, rows)
     logger.resume_from(checkpoint["callbacks"]["logger"])
     evaluation.resume_from(checkpoint["callbacks"]["evaluation"])
     checkpointer.next_checkpoint = checkpoint["next_checkpoint"]
