@@ -404,6 +404,23 @@ def test_reference_values_follow_the_runs_rocksample_layout(tmp_path):
     assert "Reference values: not given, the runs of RockSample(4,4) differ" in text
 
 
+def test_a_students_curve_starts_after_its_teachers_steps(tmp_path):
+    """The teacher's steps count in a student's budget, so its curve is drawn after them:
+    otherwise a student of half the budget would look twice as sample-efficient."""
+    from guided_rl.analysis.plots import task_curves
+
+    folder = make_run(tmp_path, "student", ROCK, "trpo", "distill", 0, returns=np.arange(50.0))
+    config = json.loads((folder / "config.json").read_text())
+    config["_meta"]["teacher_steps"] = 1000
+    (folder / "config.json").write_text(json.dumps(config))
+    runset = load_runs([tmp_path])
+    assert runset.runs["budget"].iloc[0] == 1000 + 5000
+    grid = np.array([500.0, 1100.0, 6000.0])
+    ((curves, _),) = task_curves(runset, "RockSample(4,4)", grid).values()
+    assert np.isnan(curves[0, 0])  # the teacher's part of the budget: no student yet
+    assert curves[0, 1] == 0.0 and curves[0, 2] == pytest.approx(np.mean(np.arange(10.0, 50.0)))
+
+
 def test_unfinished_runs_flagged(report):
     text = report.read_text()
     assert "1 unfinished" in text

@@ -389,6 +389,28 @@ def test_a_distilled_student_plays_test_episodes_alone(tmp_path, teacher):
     assert len(episode_results(run.model, env, 2, False, seed=0)["return"]) == 2
 
 
+@pytest.mark.parametrize("beta_decay, flagged", [(1.0, True), (0.0, False)])
+def test_a_report_flags_training_episodes_a_teacher_played(tmp_path, teacher, beta_decay, flagged):
+    """beta_decay=1 is behaviour cloning: the teacher plays every training episode, so their
+    last-40 score is the teacher's. episodes.csv says so (full_share: the teacher's share of
+    the steps), and the report warns instead of passing it off as the student's."""
+    from guided_rl.analysis import build_report
+
+    out = tmp_path / "student"
+    argv = [
+        "train", "--task", ROCK, "--algo", "trpo", "--regime", "distill", "--teacher",
+        str(teacher), "--steps", "512", "--set", "n_steps=128", "--set",
+        f"beta_decay={beta_decay}", "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    shares = pd.read_csv(out / "episodes.csv")["full_share"]
+    assert shares.iloc[0] == 1.0  # beta = beta_decay**0 = 1: iteration 0 is the teacher's
+    assert (shares.tail(40) == (1.0 if flagged else 0.0)).all()
+    text = build_report([out], tmp_path / "report", n_boot=20).read_text()
+    warning = "⚠ TRPO-distill partial: the last 40 training episodes of 1 of 1 seeds used the full"
+    assert (warning in text) == flagged
+
+
 def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher, capsys):
     base = ["train", "--task", ROCK, "--algo", "trpo", "--regime", "distill"]
     partial = tmp_path / "partial"
@@ -401,6 +423,7 @@ def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher
         (["--teacher", str(teacher), "--teacher-steps", "64"], "not both"),
         (["--teacher", str(partial)], "regime 'partial'"),
         (["--teacher", str(teacher), "--history-length", "3"], "history"),
+        (["--teacher", str(teacher), "--env-set", "start=[0,1]"], "env_kwargs {} (the student's"),
         (["--teacher", str(tmp_path / "nowhere")], "not a run folder"),
     ):
         out = tmp_path / "x"

@@ -170,6 +170,22 @@ class DAgger(OnPolicyAlgorithm):
         )
         return actions
 
+    def _count_taught_steps(self, use_teacher: np.ndarray, dones: np.ndarray, infos) -> None:
+        """An episode's ``full_share`` in ``episodes.csv`` is the share of its steps that acted
+        on the full state: here the teacher's actions, so that a report sees training episodes
+        a teacher played (at the end of training only when ``beta_decay`` is near 1). The counts
+        are attributes of the model, hence in its checkpoints."""
+        # Made here, not in _setup_model: SB3's load calls that after restoring the attributes.
+        if getattr(self, "_taught", None) is None or len(self._taught) != len(use_teacher):
+            self._taught = np.zeros(len(use_teacher))
+            self._episode_steps = np.zeros(len(use_teacher))
+        self._taught += use_teacher
+        self._episode_steps += 1
+        for i in np.flatnonzero(dones):
+            episode = infos[i].setdefault("grl_episode", {})
+            episode["full_share"] = float(self._taught[i] / self._episode_steps[i])
+            self._taught[i] = self._episode_steps[i] = 0.0
+
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps: int) -> bool:
         assert self._last_obs is not None, "No previous observation was provided"
         self.policy.set_training_mode(False)
@@ -194,6 +210,7 @@ class DAgger(OnPolicyAlgorithm):
                 clipped = np.clip(executed, self.action_space.low, self.action_space.high)
             new_obs, rewards, dones, infos = env.step(clipped)
             self.num_timesteps += env.num_envs
+            self._count_taught_steps(use_teacher, dones, infos)
             callback.update_locals(locals())
             if not callback.on_step():
                 return False

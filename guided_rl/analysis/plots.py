@@ -98,11 +98,11 @@ def task_curves(
     ):
         group = group.sort_values(["seed", "path"])
         rows = []
-        for run in group["run"]:
+        for run, taught in zip(group["run"], group["teacher_steps"], strict=True):
             data = frame[frame["run"] == run]
-            rows.append(
-                _interpolate(data["step"].to_numpy(float), data[column].to_numpy(float), grid)
-            )
+            # a student's steps come after its teacher's, which count in its budget
+            steps = data["step"].to_numpy(float) + taught
+            rows.append(_interpolate(steps, data[column].to_numpy(float), grid))
         out[(observability, algorithm)] = (np.vstack(rows), group)
     return out
 

@@ -245,6 +245,7 @@ def _task_section(
             cells += [_ours_cell(row), _thesis_cell(row)]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    lines += _privileged_last40_section(task_runs)
     lines += _references_section(task, rows, task_runs)
     if task in figures:
         png, pdf = (Path(os.path.relpath(p, out)).as_posix() for p in figures[task])
@@ -253,6 +254,25 @@ def _task_section(
         lines.append(f"Figure: [{png}]({png}), [{pdf}]({pdf}).")
         lines.append("")
     return lines
+
+
+def _privileged_last40_section(runs: pd.DataFrame) -> list[str]:
+    """A warning per cell tested on the partial view whose last 40 training episodes used the
+    full state (a guidance schedule that ends at or after the run's end, a DAgger teacher
+    still acting): such a cell is not the partial-view policy's own score."""
+    lines = []
+    tested_partial = runs[runs["observability"] != "full"]
+    for (algorithm, observability), cell in tested_partial.groupby(["algorithm", "observability"]):
+        shares = cell["last40_full_share"].dropna()
+        if len(shares) and shares.max() > 0:
+            lines.append(
+                f"⚠ {algorithm} {observability}: the last {LAST_N} training episodes of "
+                f"{int((shares > 0).sum())} of {len(cell)} seeds used the full state (full-view "
+                f"samples or a teacher's actions; {shares.mean():.1%} of their steps on "
+                f"average), so the cell is not the partial-view policy's own score; its "
+                f"evaluation episodes (`eval.csv`) are."
+            )
+    return [*lines, ""] if lines else []
 
 
 def task_references(task: str, env_kwargs: dict | None = None) -> dict[str, float]:

@@ -341,6 +341,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "regime": config["regime"],
         "seed": config["seed"],
         "budget": config["steps"] + taught,
+        "teacher_steps": float(taught),
         "task": task,
         "algorithm": algorithm,
         "observability": observability,
@@ -349,6 +350,13 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "steps": (float(steps) if steps is not None else last_step) + taught,
         "episodes": len(episodes),
         "last40": float(np.mean(values[-LAST_N:])) if len(values) else float("nan"),
+        # the share of those episodes' steps that used the full state (full-view samples, a
+        # teacher's actions): 0 when the cell is the partial-view policy's own score
+        "last40_full_share": (
+            float(np.nanmean(episodes["full_share"].to_numpy(float)[-LAST_N:]))
+            if len(values) and episodes["full_share"].notna().any()
+            else float("nan")
+        ),
         "variant": run_variant(config),
         # the task's options (a RockSample layout moves its reference values), as sorted JSON
         "env_kwargs": json.dumps(config.get("env_kwargs") or {}, sort_keys=True),

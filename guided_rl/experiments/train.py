@@ -163,7 +163,9 @@ def _algorithm(config: TrainConfig, action_space: spaces.Space) -> tuple[type, d
 
 def check_teacher(config: TrainConfig) -> None:
     """Raise ``ValueError`` unless ``config.teacher`` can teach ``config``'s student: a ``full``
-    run of the same task and algorithm, with the same history of frames."""
+    run of the same task with the same options (``--env-set``, hidden dims, noise, privileged
+    state: a teacher of another RockSample layout would label this layout's states), the same
+    algorithm and the same history of frames."""
     folder = Path(config.teacher)
     try:
         teacher = TrainConfig.load(folder / "config.json")
@@ -171,7 +173,15 @@ def check_teacher(config: TrainConfig) -> None:
         raise ValueError(f"--teacher {folder}: not a run folder ({err})") from None
     wrong = [
         f"{name} {getattr(teacher, name)!r} (the student's: {mine!r})"
-        for name, mine in (("regime", "full"), ("task", config.task), ("algo", config.algo))
+        for name, mine in (
+            ("regime", "full"),
+            ("task", config.task),
+            ("env_kwargs", config.env_kwargs),
+            ("hide", config.hide),
+            ("noise", config.noise),
+            ("state", config.state),
+            ("algo", config.algo),
+        )
         if getattr(teacher, name) != mine
     ]
     if history_options(teacher) != history_options(config):
