@@ -600,3 +600,6 @@ def test_mujoco_kwargs_and_bad_options():
         make_mujoco_task("Hoper")
     with pytest.raises(TypeError, match="not_an_option"):
         gym.make("guided_rl/Swimmer-POMDP-v0", not_an_option=1)
+    # an option that adds dims would shift the layout under the mask: refused, naming it
+    with pytest.raises(ValueError, match="observes 12 dims, not the 11 its mask"):
+        gym.make("guided_rl/Hopper-POMDP-v0", exclude_current_positions_from_observation=False)

@@ -97,6 +97,18 @@ def test_mixed_mode_draws_are_reproducible_and_follow_p_full():
     assert abs(np.mean([m == "full" for m in a]) - 0.3) < 0.03
 
 
+def test_mixed_mode_draws_do_not_replay_the_base_envs_random_numbers():
+    """Gymnasium seeds an env's np_random from the reset seed: the mode draws must not be the
+    same stream, or the first sample's mode would follow the base env's first draw."""
+    same = 0
+    for seed in range(200):
+        env = HistoryObservation(ToyPOMDP(), mode="mixed", p_full=0.5)
+        _, info = env.reset(seed=seed)
+        base_first = np.random.default_rng(seed).random() < 0.5  # what np_random draws first
+        same += (info["grl_mode"] == "full") == base_first
+    assert 70 < same < 130  # independent: about half agree (all 200 did before)
+
+
 def test_full_mode_without_full_obs_is_a_clear_error():
     base = gym.make("CartPole-v1")
     env = HistoryObservation(base, mode="partial")

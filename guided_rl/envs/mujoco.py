@@ -67,6 +67,23 @@ def mujoco_hidden_indices(task: str, version: str = "v5") -> tuple[int, ...]:
     return tuple(range(start, stop + 1))
 
 
+def _check_layout(task: str, version: str, base: gym.Env, base_spec, kwargs: dict) -> None:
+    """The mask is defined for the default observation layout: an option that changes it
+    (``exclude_current_positions_from_observation=False``, ...) would hide the wrong dims."""
+    if not set(kwargs) - {"render_mode"}:
+        return
+    default = load_env_creator(base_spec.entry_point)(**base_spec.kwargs)
+    expected = default.observation_space.shape
+    default.close()
+    if base.observation_space.shape != expected:
+        base.close()
+        raise ValueError(
+            f"{task}-{version} with {kwargs} observes {base.observation_space.shape[0]} dims, "
+            f"not the {expected[0]} its mask (thesis table 4.2) is defined for: options that "
+            "change the observation layout are not supported"
+        )
+
+
 def make_mujoco_task(
     task: str, version: str = "v5", fill: float = 0.0, **kwargs: Any
 ) -> MaskedObservation:
@@ -86,5 +103,6 @@ def make_mujoco_task(
     # Built from the spec's entry point, not gym.make: the registered id adds the only TimeLimit
     # (and the checker / order wrappers), so they are not stacked twice.
     base = load_env_creator(base_spec.entry_point)(**{**base_spec.kwargs, **kwargs})
+    _check_layout(task, version, base, base_spec, kwargs)
     # A flat list keeps the wrapper's recorded kwargs equal after an EnvSpec JSON round trip.
     return MaskedObservation(base, hidden=list(hidden), fill=fill)

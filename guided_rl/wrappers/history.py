@@ -34,6 +34,10 @@ Mode = Literal["full", "partial", "mixed"]
 MODES: tuple[str, ...] = ("full", "partial", "mixed")
 
 
+# Spawn key of the per-sample mode draws (guided SAC), apart from the base env's stream.
+_MODE_SPAWN_KEY = (0x6D6F6465,)  # "mode"
+
+
 class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Turn a task with a partial observation and ``info["full_obs"]`` into a history of frames.
 
@@ -257,8 +261,12 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         view, info = self.env.reset(seed=seed, options=options)
         if seed is not None:
-            # Own generator for the mode draws: the base env's randomness stays untouched.
-            self._mode_rng = np.random.default_rng(seed)
+            # Own generator for the mode draws: the base env's randomness stays untouched, and
+            # its own spawn key keeps the draws from replaying the base env's (Gymnasium seeds
+            # np_random from SeedSequence(seed) too).
+            self._mode_rng = np.random.default_rng(
+                np.random.SeedSequence(seed, spawn_key=_MODE_SPAWN_KEY)
+            )
         if self.clear_on_reset:
             self._stack.fill(0.0)
         full_view = info.get("full_obs")
