@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -170,7 +171,7 @@ def tree(tmp_path_factory) -> Path:
         9,
         returns=20 * np.arange(20.0),
         finished=False,
-        budget=10000,
+        budget=5000,  # the budget of its cell; it stopped at 2000 steps
     )
     return root
 
@@ -399,7 +400,8 @@ def test_reference_values_follow_the_runs_rocksample_layout(tmp_path):
     assert f"full-information optimum (exact) {optimum:.2f}" in text
     assert "best POMDP solutions" not in text
 
-    make_run(tmp_path, "classic", ROCK, "copos", "full", 1, returns=np.full(50, 12.0))
+    # another cell of the same task on the classic layout: which layout's values? none
+    make_run(tmp_path, "classic", ROCK, "trpo", "full", 0, returns=np.full(50, 12.0))
     text = build_report([tmp_path], tmp_path / "out2", n_boot=50).read_text()
     assert "Reference values: not given, the runs of RockSample(4,4) differ" in text
 
@@ -598,8 +600,53 @@ def test_runs_mixing_copos_modes_are_refused(tmp_path):
         (folder / "episodes.csv").write_text(
             "step,return,discounted_return,length,full_share,p_full\n1,1.0,1.0,1,0.0,0.0\n"
         )
-    with pytest.raises(ValueError, match="mix mode=faithful, mode=safe"):
+    with pytest.raises(ValueError, match=r'differ in algo_kwargs.mode \("faithful", "safe"\)'):
         load_runs([tmp_path])
+
+
+@pytest.mark.parametrize(
+    "change, named",
+    [
+        ({"algo_kwargs": {"baseline_style": "sb3"}}, "algo_kwargs.baseline_style"),
+        ({"env_kwargs": {"layout_seed": 3}}, "env_kwargs.layout_seed"),
+        ({"steps": 10000}, "steps (10000, 5000)"),
+        ({"hide": "0,1"}, "hide"),
+    ],
+)
+def test_a_cell_never_pools_runs_of_different_settings(tmp_path, change, named):
+    """Two seeds of one cell that differ in what they learn from (another --set, another
+    RockSample layout, another budget, other hidden dims) are not averaged into one number."""
+    for seed in (0, 1):
+        folder = make_run(tmp_path, f"s{seed}", ROCK, "trpo", "partial", seed, np.full(50, 9.0))
+        if seed == 1:
+            config = json.loads((folder / "config.json").read_text())
+            (folder / "config.json").write_text(json.dumps({**config, **change}))
+    with pytest.raises(ValueError, match="the runs of RockSample.4,4. / TRPO / partial differ in"):
+        load_runs([tmp_path])
+    with pytest.raises(ValueError, match=re.escape(named)):
+        load_runs([tmp_path])
+
+
+def test_runs_recorded_before_a_setting_existed_pool_with_its_default(tmp_path):
+    """A config written before an option existed lacks it: such a run behaved as the
+    option's default does, so it pools with runs that record the default."""
+    for seed in (0, 1):
+        folder = make_run(tmp_path, f"s{seed}", ROCK, "trpo", "partial", seed, np.full(50, 9.0))
+        config = json.loads((folder / "config.json").read_text())
+        if seed == 1:
+            config.update(truncation="bootstrap", clear_history_on_reset=True, env_kwargs={})
+        (folder / "config.json").write_text(json.dumps(config))
+    assert len(load_runs([tmp_path]).runs) == 2
+
+
+def test_a_numeric_variant_name_is_replaced_on_merge_not_duplicated(tmp_path):
+    from guided_rl.analysis.summary import merge_summary, summary_rows
+
+    make_run(tmp_path / "r", "s0", ROCK, "trpo", "partial", 0, np.full(50, 9.0))
+    rows = summary_rows(load_runs([tmp_path / "r"]).runs, "2")
+    merge_summary(tmp_path / "summary.csv", rows)
+    merged = merge_summary(tmp_path / "summary.csv", rows)
+    assert len(merged) == 1
 
 
 def test_learning_curve_axes_clip_the_warm_up_only_when_it_would_flatten_the_rest():

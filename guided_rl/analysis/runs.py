@@ -340,7 +340,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "algo": config["algo"],
         "regime": config["regime"],
         "seed": config["seed"],
-        "budget": config["steps"] + taught,
+        "budget": (config["steps"] or 0) + taught,
         "teacher_steps": float(taught),
         "task": task,
         "algorithm": algorithm,
@@ -354,7 +354,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         # teacher's actions): 0 when the cell is the partial-view policy's own score
         "last40_full_share": (
             float(np.nanmean(episodes["full_share"].to_numpy(float)[-LAST_N:]))
-            if len(values) and episodes["full_share"].notna().any()
+            if len(values) and "full_share" in episodes and episodes["full_share"].notna().any()
             else float("nan")
         ),
         "variant": run_variant(config),
@@ -402,11 +402,58 @@ def _final_evaluation(path: Path, metric: str) -> dict[str, float]:
     return result
 
 
+# Config fields that decide what a run learns, beyond the task, algorithm and regime that the
+# thesis's naming holds and the seed: the runs of one table cell must agree on every one.
+SETTING_FIELDS = (
+    "task", "steps", "n_envs", "history_length", "include_flag", "include_prev_action",
+    "clear_history_on_reset", "schedule", "schedule_end", "replay_mixing", "truncation",
+    "algo_kwargs", "env_kwargs", "hide", "noise", "state", "teacher_steps",
+)  # fmt: skip
+
+
 def run_variant(config: dict) -> str:
-    """What distinguishes runs of one algorithm beyond the thesis's naming (COPOS: its mode)."""
+    """The run's setting (:data:`SETTING_FIELDS`) as sorted JSON: what distinguishes runs of
+    one algorithm beyond the thesis's naming (COPOS's mode, TRPO's baseline style, any other
+    ``--set``, the task's options, the budget, ...)."""
+    # A field the run's config lacks was added later, with the behaviour before it as default.
+    setting = {name: config.get(name, _setting_default(name)) for name in SETTING_FIELDS}
+    kwargs = dict(setting["algo_kwargs"] or {})
     if config.get("algo") == "copos":
-        return "mode=" + str((config.get("algo_kwargs") or {}).get("mode", "faithful"))
-    return ""
+        kwargs.setdefault("mode", "faithful")  # runs recorded before the mode was explicit
+    setting["algo_kwargs"] = kwargs
+    setting["env_kwargs"] = dict(setting["env_kwargs"] or {})
+    return json.dumps(setting, sort_keys=True, default=str)
+
+
+def _setting_default(name: str):
+    from guided_rl.experiments.config import TrainConfig
+
+    spec = TrainConfig.__dataclass_fields__[name]
+    return spec.default_factory() if callable(spec.default_factory) else spec.default
+
+
+def _setting_differences(variants: list[str]) -> str:
+    """``"steps (1000, 5000); algo_kwargs.mode ('faithful', 'safe')"``: the fields in which the
+    settings ``variants`` (:func:`run_variant`) differ."""
+    settings = [json.loads(v) for v in variants]
+    flat = [
+        {
+            **{k: v for k, v in s.items() if k not in ("algo_kwargs", "env_kwargs")},
+            **{
+                f"{group}.{k}": v
+                for group in ("algo_kwargs", "env_kwargs")
+                for k, v in s[group].items()
+            },
+        }
+        for s in settings
+    ]
+    names = sorted(set().union(*flat))
+    parts = []
+    for name in names:
+        values = {json.dumps(f.get(name), sort_keys=True) for f in flat}
+        if len(values) > 1:
+            parts.append(f"{name} ({', '.join(sorted(values))})")
+    return "; ".join(parts)
 
 
 def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -> RunSet:
@@ -433,12 +480,14 @@ def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -
     if not rows:
         raise ValueError("no run could be read: " + "; ".join(reason for _, reason in excluded))
     frame = pd.DataFrame(rows)
-    # One table cell must not average different variants (e.g. faithful and safe COPOS).
+    # One table cell must not average different settings (faithful and safe COPOS, two
+    # budgets, two RockSample layouts, ...).
     for key, group in frame.groupby(["task", "algorithm", "observability"]):
         variants = sorted(set(group["variant"]))
         if len(variants) > 1:
             raise ValueError(
-                f"the runs of {' / '.join(key)} mix {', '.join(variants)}: report them separately"
+                f"the runs of {' / '.join(key)} differ in {_setting_differences(variants)}: "
+                "report them separately"
             )
     return RunSet(
         runs=frame,

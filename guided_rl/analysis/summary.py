@@ -129,7 +129,10 @@ def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
     replaced, all others kept; sorted by task, observability, algorithm, variant."""
     path = Path(path)
     if path.exists():
-        old = pd.read_csv(path, dtype={"values": str}, keep_default_na=False, na_values=[""])
+        # variant as text: a file whose variants all look numeric ("2") must still match them
+        old = pd.read_csv(
+            path, dtype={"values": str, "variant": str}, keep_default_na=False, na_values=[""]
+        )
         missing = [c for c in SUMMARY_COLUMNS if c not in old.columns]
         if missing:
             raise ValueError(f"{path} is not a summary (lacks {', '.join(missing)})")
