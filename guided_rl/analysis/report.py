@@ -275,13 +275,19 @@ def _privileged_last40_section(runs: pd.DataFrame) -> list[str]:
     return [*lines, ""] if lines else []
 
 
+def _references_of(task: str):
+    """The registry's reference function of a task by its report name, ``None`` if none."""
+    for spec in TASKS.values():
+        if spec.report_name == task and spec.references is not None:
+            return spec.references
+    return None
+
+
 def task_references(task: str, env_kwargs: dict | None = None) -> dict[str, float]:
     """Reference values of a task, by its report name (``RockSample(4,4)``), from the task
     registry, for runs made with ``env_kwargs``; empty for a task without any."""
-    for spec in TASKS.values():
-        if spec.report_name == task and spec.references is not None:
-            return spec.references(dict(env_kwargs or {}))
-    return {}
+    references = _references_of(task)
+    return {} if references is None else references(dict(env_kwargs or {}))
 
 
 # A seed whose last-40 mean lies this close to a reference value ended at it: the exit policy
@@ -293,16 +299,16 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
     """Our cells against the task's reference values: each cell's mean minus each value, and
     how many of the cell's seeds ended at a value (a run that settled on that policy)."""
     ours = rows[rows["n_seeds"] > 0]
-    options = sorted(set(runs["env_kwargs"])) if "env_kwargs" in runs else ["{}"]
-    if len(options) > 1 and task_references(task):
+    if _references_of(task) is None or ours.empty:
+        return []
+    options = sorted(set(runs["env_kwargs"]))
+    if len(options) > 1:
         return [
             f"Reference values: not given, the runs of {task} differ in their task options "
             f"({'; '.join(options)}).",
             "",
         ]
-    references = task_references(task, json.loads(options[0]) if options else {})
-    if not references or ours.empty:
-        return []
+    references = task_references(task, json.loads(options[0]))
     listed = "; ".join(f"{label} {_num(value)}" for label, value in references.items())
     lines = [
         f"Reference values: {listed}. Our cells' distance to each (mean minus value), and the "

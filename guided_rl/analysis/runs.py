@@ -357,7 +357,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
             if len(values) and "full_share" in episodes and episodes["full_share"].notna().any()
             else float("nan")
         ),
-        "variant": run_variant(config),
+        "setting": run_setting(config),
         # the task's options (a RockSample layout moves its reference values), as sorted JSON
         "env_kwargs": json.dumps(config.get("env_kwargs") or {}, sort_keys=True),
         # Of the last session only when the run was resumed (from ``resumed_from_step``).
@@ -411,7 +411,7 @@ SETTING_FIELDS = (
 )  # fmt: skip
 
 
-def run_variant(config: dict) -> str:
+def run_setting(config: dict) -> str:
     """The run's setting (:data:`SETTING_FIELDS`) as sorted JSON: what distinguishes runs of
     one algorithm beyond the thesis's naming (COPOS's mode, TRPO's baseline style, any other
     ``--set``, the task's options, the budget, ...)."""
@@ -432,10 +432,10 @@ def _setting_default(name: str):
     return spec.default_factory() if callable(spec.default_factory) else spec.default
 
 
-def _setting_differences(variants: list[str]) -> str:
+def _setting_differences(encoded: list[str]) -> str:
     """``"steps (1000, 5000); algo_kwargs.mode ('faithful', 'safe')"``: the fields in which the
-    settings ``variants`` (:func:`run_variant`) differ."""
-    settings = [json.loads(v) for v in variants]
+    settings ``encoded`` (:func:`run_setting`) differ."""
+    settings = [json.loads(v) for v in encoded]
     flat = [
         {
             **{k: v for k, v in s.items() if k not in ("algo_kwargs", "env_kwargs")},
@@ -483,10 +483,10 @@ def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -
     # One table cell must not average different settings (faithful and safe COPOS, two
     # budgets, two RockSample layouts, ...).
     for key, group in frame.groupby(["task", "algorithm", "observability"]):
-        variants = sorted(set(group["variant"]))
-        if len(variants) > 1:
+        settings = sorted(set(group["setting"]))
+        if len(settings) > 1:
             raise ValueError(
-                f"the runs of {' / '.join(key)} differ in {_setting_differences(variants)}: "
+                f"the runs of {' / '.join(key)} differ in {_setting_differences(settings)}: "
                 "report them separately"
             )
     return RunSet(

@@ -19,6 +19,7 @@ longer pay the healthy bonus on the terminating step (-1 per terminated episode)
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any
 
 import gymnasium as gym
@@ -67,14 +68,22 @@ def mujoco_hidden_indices(task: str, version: str = "v5") -> tuple[int, ...]:
     return tuple(range(start, stop + 1))
 
 
-def _check_layout(task: str, version: str, base: gym.Env, base_spec, kwargs: dict) -> None:
+@cache
+def _default_shape(task: str, version: str) -> tuple[int, ...]:
+    """Observation shape of ``<task>-<version>`` with its default options (built once)."""
+    spec = gym.spec(f"{task}-{version}")
+    default = load_env_creator(spec.entry_point)(**spec.kwargs)
+    shape = default.observation_space.shape
+    default.close()
+    return shape
+
+
+def _check_layout(task: str, version: str, base: gym.Env, kwargs: dict) -> None:
     """The mask is defined for the default observation layout: an option that changes it
     (``exclude_current_positions_from_observation=False``, ...) would hide the wrong dims."""
     if not set(kwargs) - {"render_mode"}:
         return
-    default = load_env_creator(base_spec.entry_point)(**base_spec.kwargs)
-    expected = default.observation_space.shape
-    default.close()
+    expected = _default_shape(task, version)
     if base.observation_space.shape != expected:
         base.close()
         raise ValueError(
@@ -103,6 +112,6 @@ def make_mujoco_task(
     # Built from the spec's entry point, not gym.make: the registered id adds the only TimeLimit
     # (and the checker / order wrappers), so they are not stacked twice.
     base = load_env_creator(base_spec.entry_point)(**{**base_spec.kwargs, **kwargs})
-    _check_layout(task, version, base, base_spec, kwargs)
+    _check_layout(task, version, base, kwargs)
     # A flat list keeps the wrapper's recorded kwargs equal after an EnvSpec JSON round trip.
     return MaskedObservation(base, hidden=list(hidden), fill=fill)

@@ -30,6 +30,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from guided_rl.wrappers.partial import derived_generator
+
 Mode = Literal["full", "partial", "mixed"]
 MODES: tuple[str, ...] = ("full", "partial", "mixed")
 
@@ -264,9 +266,7 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
             # Own generator for the mode draws: the base env's randomness stays untouched, and
             # its own spawn key keeps the draws from replaying the base env's (Gymnasium seeds
             # np_random from SeedSequence(seed) too).
-            self._mode_rng = np.random.default_rng(
-                np.random.SeedSequence(seed, spawn_key=_MODE_SPAWN_KEY)
-            )
+            self._mode_rng = derived_generator(seed, _MODE_SPAWN_KEY)
         if self.clear_on_reset:
             self._stack.fill(0.0)
         full_view = info.get("full_obs")

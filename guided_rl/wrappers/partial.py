@@ -38,6 +38,7 @@ __all__ = [
     "MaskedObservation",
     "NoisyObservation",
     "PartialObservation",
+    "derived_generator",
     "noise_generator",
     "parse_hidden",
 ]
@@ -58,9 +59,13 @@ def noise_generator(seed: int | None) -> np.random.Generator:
     Args:
         seed: the seed passed to ``reset``; ``None`` draws fresh OS entropy.
     """
-    return np.random.Generator(
-        np.random.PCG64(np.random.SeedSequence(seed, spawn_key=_NOISE_SPAWN_KEY))
-    )
+    return derived_generator(seed, _NOISE_SPAWN_KEY)
+
+
+def derived_generator(seed: int | None, spawn_key: tuple[int, ...]) -> np.random.Generator:
+    """A generator seeded from ``seed`` under its own ``spawn_key``: reproducible from the reset
+    seed, and not the stream Gymnasium gives the base env (``SeedSequence(seed)``)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed, spawn_key=spawn_key)))
 
 
 def _require_1d_box(space: gym.Space, who: str) -> spaces.Box:
