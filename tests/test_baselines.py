@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import subprocess
 import sys
@@ -14,9 +15,10 @@ import torch as th
 from gymnasium import spaces
 from sb3_contrib import TRPO
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from guided_rl.algos.baselines import BaselinesPPO, BaselinesTRPO, RunningObsFilter
+from guided_rl.algos.baselines import BaselinesPPO, BaselinesTRPO, RunningObsFilter, ppo2_value_loss
 from guided_rl.experiments.algorithms import algorithm_kwargs
 from guided_rl.experiments.logging import RunLogger
 from guided_rl.experiments.tasks import task_defaults
@@ -129,6 +131,76 @@ def test_ppo_logs_the_task_rewards_not_the_scaled_ones(tmp_path):
     np.testing.assert_allclose(logged, raw, rtol=1e-5)
     assert logged.max() < -100.0  # about -1000 per step; scaled rewards are within ±10
     assert np.abs(model.rollout_buffer.rewards).max() <= 10.0  # while it trained on scaled ones
+
+
+def test_ppo2_value_loss_takes_the_larger_of_the_clipped_and_unclipped_errors():
+    old = th.tensor([0.0, 0.0, 0.0])
+    returns = th.tensor([1.0, 1.0, -1.0])
+    values = th.tensor([0.5, 2.0, 0.5])
+    # V_clip = (0.2, 0.2, 0.2); errors² unclipped (0.25, 1, 2.25), clipped (0.64, 0.64, 1.44)
+    expected = 0.5 * (0.64 + 1.0 + 2.25) / 3
+    assert ppo2_value_loss(values, old, returns, 0.2).item() == pytest.approx(expected)
+    # With a clip that never binds it is half the squared error.
+    assert ppo2_value_loss(values, old, returns, 10.0).item() == pytest.approx(0.5 * (0.25 + 1 + 2.25) / 3)
+
+
+class _BeforeTrain(BaseCallback):
+    """Keeps copies of the policy (one per replay), the optimiser state and the numpy RNG as
+    they were when the rollout ended."""
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.policies = [copy.deepcopy(self.model.policy) for _ in range(2)]
+        self.optimizer_state = copy.deepcopy(self.model.policy.optimizer.state_dict())
+        self.rng_state = np.random.get_state()  # the minibatch order comes from it
+
+
+def _replay_ppo2_epochs(model: BaselinesPPO, before: _BeforeTrain, value_loss) -> th.nn.Module:
+    """ppo2's epochs written out from its formulas, on the batch ``model`` trained on."""
+    policy = before.policies.pop()
+    optimizer = policy.optimizer
+    optimizer.load_state_dict(before.optimizer_state)
+    np.random.set_state(before.rng_state)
+    for _ in range(model.n_epochs):
+        for batch in model.rollout_buffer.get(model.batch_size):
+            values, log_prob, _ = policy.evaluate_actions(batch.observations, batch.actions)
+            adv = batch.advantages
+            adv = (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8)
+            ratio = th.exp(log_prob - batch.old_log_prob)
+            pg = th.max(-adv * ratio, -adv * th.clamp(ratio, 0.8, 1.2)).mean()
+            loss = pg + 0.5 * value_loss(values.flatten(), batch.old_values, batch.returns)
+            optimizer.zero_grad()
+            loss.backward()
+            th.nn.utils.clip_grad_norm_(policy.parameters(), 0.5)
+            optimizer.step()
+    return policy
+
+
+def test_ppo_takes_ppo2s_minibatch_steps():
+    model = BaselinesPPO(
+        "MlpPolicy", LinearReward(reward_scale=30.0), n_steps=128, batch_size=32, n_epochs=4,
+        learning_rate=3e-3, seed=0,
+    )
+    before = _BeforeTrain()
+    model.learn(128, callback=before)
+    trained = th.nn.utils.parameters_to_vector(model.policy.parameters())
+
+    def ppo2(values, old_values, returns):
+        clipped = old_values + th.clamp(values - old_values, -0.2, 0.2)
+        return 0.5 * th.max((values - returns) ** 2, (clipped - returns) ** 2).mean()
+
+    def sb3(values, old_values, returns):  # SB3's PPO: mean squared error, no clip
+        return ((values - returns) ** 2).mean()
+
+    def replayed(value_loss):
+        policy = _replay_ppo2_epochs(model, before, value_loss)
+        return th.nn.utils.parameters_to_vector(policy.parameters()).detach()
+
+    np.testing.assert_allclose(trained.detach().numpy(), replayed(ppo2).numpy(), atol=1e-6)
+    # The test can tell the losses apart: SB3's would have moved the parameters elsewhere.
+    assert float(th.abs(replayed(sb3) - trained).max()) > 1e-3
 
 
 @pytest.mark.parametrize("algo", ["trpo", "ppo"])

@@ -8,8 +8,9 @@ sb3-contrib's TRPO and SB3's PPO (docs/baselines.md says what each differs from 
   on every 5th sample; zero-start CG; the line search that accepts a finite step with
   KL ≤ 1.5 ε and a surrogate that did not decrease; the critic on shuffled minibatches of 64 with
   the last partial one dropped.
-- :class:`BaselinesPPO`: ``ppo2`` behind ``VecNormalize``: observations normalised (clip ±10)
-  and rewards divided by the running std of the discounted return (clip ±10).
+- :class:`BaselinesPPO`: ``ppo2`` behind ``VecNormalize``: observations normalised (clip ±10),
+  rewards divided by the running std of the discounted return (clip ±10), and ppo2's value loss
+  (:func:`ppo2_value_loss`: clipped around the old prediction, the larger error, halved).
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from torch.nn import functional as F
 from guided_rl.algos.copos.search import conjugate_gradient
 from guided_rl.algos.stats_cache import cached_by_version
 
-__all__ = ["BaselinesPPO", "BaselinesTRPO", "RunningObsFilter"]
+__all__ = ["BaselinesPPO", "BaselinesTRPO", "RunningObsFilter", "ppo2_value_loss"]
 
 
 class RunningObsFilter(BaseFeaturesExtractor):
@@ -281,14 +282,29 @@ class _ScaledRewards(VecEnvWrapper):
         return obs, scaled.astype(np.float32), dones, infos
 
 
+def ppo2_value_loss(
+    values: th.Tensor, old_values: th.Tensor, returns: th.Tensor, clip_range: float
+) -> th.Tensor:
+    """ppo2's critic loss: ``0.5 · mean(max((V − R)², (V_clip − R)²))`` with
+    ``V_clip = V_old + clip(V − V_old, ±clip_range)``. Taking the larger error means the clip
+    only ever removes the gradient of a prediction that moved past the clip *towards* R."""
+    clipped = old_values + th.clamp(values - old_values, -clip_range, clip_range)
+    return 0.5 * th.max((values - returns) ** 2, (clipped - returns) ** 2).mean()
+
+
 class BaselinesPPO(PPO):
     """PPO as baselines' ``ppo2`` ran it behind ``VecNormalize``: observations normalised with a
     running filter in the policy (clip ±10; updated after each iteration's epochs, so the batch is
     collected and trained on with the same statistics), rewards divided by the running std of
-    the discounted return (clip ±10). Episode returns are logged unscaled.
+    the discounted return (clip ±10), and ppo2's minibatch step: :func:`ppo2_value_loss` times
+    ``vf_coef`` (0.5), advantages standardised per minibatch with the population std, the
+    gradient norm of all parameters clipped jointly. Episode returns are logged unscaled.
 
     :param obs_clip: clip of the filtered observations (10); ``None`` disables the filter
     :param reward_clip: clip of the scaled rewards (10); ``None`` disables reward scaling
+
+    ``clip_range_vf`` (SB3's keyword) is the value clip; left ``None`` it is ``clip_range``, as
+    in ppo2.
     """
 
     def __init__(
@@ -316,8 +332,66 @@ class BaselinesPPO(PPO):
             self.discounted_returns = np.zeros(env.num_envs)
         return super().collect_rollouts(_ScaledRewards(env, self), callback, rollout_buffer, n_rollout_steps)
 
+    def _minibatch_loss(self, batch: Any, clip: float, clip_vf: float) -> tuple[th.Tensor, dict[str, float]]:
+        """ppo2's loss on one minibatch, and what it logs."""
+        actions = batch.actions
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions.long().flatten()
+        values, log_prob, entropy = self.policy.evaluate_actions(batch.observations, actions)
+        adv = batch.advantages
+        if self.normalize_advantage and len(adv) > 1:
+            adv = (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8)
+        ratio = th.exp(log_prob - batch.old_log_prob)
+        pg_loss = th.max(-adv * ratio, -adv * th.clamp(ratio, 1 - clip, 1 + clip)).mean()
+        vf_loss = ppo2_value_loss(values.flatten(), batch.old_values, batch.returns, clip_vf)
+        entropy_loss = -(entropy if entropy is not None else -log_prob).mean()
+        loss = pg_loss + self.ent_coef * entropy_loss + self.vf_coef * vf_loss
+        with th.no_grad():
+            log_ratio = log_prob - batch.old_log_prob
+            stats = {
+                "policy_gradient_loss": pg_loss.item(),
+                "value_loss": vf_loss.item(),
+                "entropy_loss": entropy_loss.item(),
+                "approx_kl": float(th.mean(th.exp(log_ratio) - 1 - log_ratio)),
+                "clip_fraction": float(th.mean((th.abs(ratio - 1) > clip).float())),
+            }
+        return loss, stats
+
     def train(self) -> None:
-        super().train()
-        _update_filter(self.policy, th.as_tensor(self.rollout_buffer.observations).reshape(
+        policy = self.policy
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        progress = self._current_progress_remaining
+        clip = float(self.clip_range(progress))
+        clip_vf = clip if self.clip_range_vf is None else float(self.clip_range_vf(progress))
+        logged: dict[str, list[float]] = {}
+        for _ in range(self.n_epochs):
+            stop = False
+            for batch in self.rollout_buffer.get(self.batch_size):
+                loss, stats = self._minibatch_loss(batch, clip, clip_vf)
+                for key, value in stats.items():
+                    logged.setdefault(key, []).append(value)
+                if self.target_kl is not None and stats["approx_kl"] > 1.5 * self.target_kl:
+                    stop = True  # SB3's early stop; ppo2 has none (target_kl None by default)
+                    break
+                policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+                policy.optimizer.step()
+            self._n_updates += 1
+            if stop:
+                break
+        _update_filter(policy, th.as_tensor(self.rollout_buffer.observations).reshape(
             self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs, -1
         ))
+        rec = self.logger.record
+        for key, values in logged.items():
+            rec(f"train/{key}", float(np.mean(values)))
+        rec(
+            "train/explained_variance",
+            explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()),
+        )
+        if hasattr(policy, "log_std"):
+            rec("train/std", th.exp(policy.log_std).mean().item())
+        rec("train/clip_range", clip)
+        rec("train/n_updates", self._n_updates, exclude="tensorboard")
