@@ -603,3 +603,32 @@ def test_mujoco_kwargs_and_bad_options():
     # an option that adds dims would shift the layout under the mask: refused, naming it
     with pytest.raises(ValueError, match="observes 12 dims, not the 11 its mask"):
         gym.make("guided_rl/Hopper-POMDP-v0", exclude_current_positions_from_observation=False)
+
+
+def test_reacher_partial_view_is_blind_to_the_target():
+    """docs/results.md's Reacher bound rests on this: with the same arm and actions, two
+    different targets give identical partial views (and different full views)."""
+    from guided_rl.envs.mujoco import make_mujoco_task
+
+    def play(target):
+        env = make_mujoco_task("Reacher", version="v4")
+        env.reset(seed=3)
+        base = env.unwrapped
+        qpos = base.data.qpos.copy()
+        qpos[2:4] = target
+        base.set_state(qpos, base.data.qvel.copy())
+        rng = np.random.default_rng(0)
+        partial, full = [], []
+        for _ in range(50):
+            obs, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, size=2))
+            partial.append(obs)
+            full.append(base._get_obs())
+            if terminated or truncated:
+                break
+        return np.array(partial), np.array(full)
+
+    partial_a, full_a = play([0.1, 0.05])
+    partial_b, full_b = play([-0.15, -0.1])
+    assert len(partial_a) == 50  # a whole episode of Reacher (its time limit is 50)
+    np.testing.assert_array_equal(partial_a, partial_b)
+    assert not np.allclose(full_a[:, 4:6], full_b[:, 4:6])  # the targets the full view shows
