@@ -130,6 +130,18 @@ def _log_prob(dist: th.distributions.Distribution, actions: th.Tensor) -> th.Ten
     return _sum_dims(dist.log_prob(actions))
 
 
+def _record_fit_and_std(model: Any) -> None:
+    """What both baselines log after an update: the critic's explained variance on the batch
+    and, for Gaussian policies, the mean std."""
+    buffer = model.rollout_buffer
+    model.logger.record(
+        "train/explained_variance",
+        explained_variance(buffer.values.flatten(), buffer.returns.flatten()),
+    )
+    if hasattr(model.policy, "log_std"):
+        model.logger.record("train/std", th.exp(model.policy.log_std).mean().item())
+
+
 class BaselinesTRPO(TRPO):
     """TRPO with the step of OpenAI baselines' ``trpo_mpi`` (the thesis's TRPO baseline).
 
@@ -228,12 +240,7 @@ class BaselinesTRPO(TRPO):
         rec("train/line_search_accepted", accepted)
         rec("train/line_search_steps", steps_tried)
         rec("train/value_loss", float(np.mean(value_losses)) if value_losses else float("nan"))
-        rec(
-            "train/explained_variance",
-            explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()),
-        )
-        if hasattr(policy, "log_std"):
-            rec("train/std", th.exp(policy.log_std).mean().item())
+        _record_fit_and_std(self)
         rec("train/n_updates", self._n_updates, exclude="tensorboard")
 
     def _update_critic(self, obs: th.Tensor, returns: th.Tensor) -> list[float]:
@@ -341,13 +348,13 @@ class BaselinesPPO(PPO):
         adv = batch.advantages
         if self.normalize_advantage and len(adv) > 1:
             adv = (adv - adv.mean()) / (adv.std(unbiased=False) + 1e-8)
-        ratio = th.exp(log_prob - batch.old_log_prob)
+        log_ratio = log_prob - batch.old_log_prob
+        ratio = th.exp(log_ratio)
         pg_loss = th.max(-adv * ratio, -adv * th.clamp(ratio, 1 - clip, 1 + clip)).mean()
         vf_loss = ppo2_value_loss(values.flatten(), batch.old_values, batch.returns, clip_vf)
         entropy_loss = -(entropy if entropy is not None else -log_prob).mean()
         loss = pg_loss + self.ent_coef * entropy_loss + self.vf_coef * vf_loss
         with th.no_grad():
-            log_ratio = log_prob - batch.old_log_prob
             stats = {
                 "policy_gradient_loss": pg_loss.item(),
                 "value_loss": vf_loss.item(),
@@ -387,11 +394,6 @@ class BaselinesPPO(PPO):
         rec = self.logger.record
         for key, values in logged.items():
             rec(f"train/{key}", float(np.mean(values)))
-        rec(
-            "train/explained_variance",
-            explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()),
-        )
-        if hasattr(policy, "log_std"):
-            rec("train/std", th.exp(policy.log_std).mean().item())
+        _record_fit_and_std(self)
         rec("train/clip_range", clip)
         rec("train/n_updates", self._n_updates, exclude="tensorboard")
