@@ -1,4 +1,4 @@
-"""The ``grl`` command line: train, sweep, report, eval, summary, tasks, presets, demo."""
+"""The ``grl`` command line: train, sweep, report, eval, summary, compare, tasks, presets, demo."""
 
 from __future__ import annotations
 
@@ -433,6 +433,28 @@ def _summary(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.analysis.summary import against_thesis, against_thesis_markdown, read_summary
+
+    table = read_summary(args.summary)
+    if args.variant:
+        unknown = sorted(set(args.variant) - set(table["variant"]))
+        if unknown:
+            raise ValueError(
+                f"no cell of {args.summary} has variant {', '.join(unknown)} "
+                f"(it has {', '.join(sorted(set(table['variant']))) or 'none'})"
+            )
+        table = table[table["variant"].isin(args.variant)]
+    compared = against_thesis(table)
+    if compared.empty:
+        raise ValueError(f"no cell of {args.summary} has a thesis value to compare with")
+    text = against_thesis_markdown(compared)
+    if args.csv:
+        compared.to_csv(args.csv, index=False)
+    print(text, end="")
+    return 0
+
+
 def _add_playback_options(p: argparse.ArgumentParser, episodes: int, episodes_help: str) -> None:
     """What ``grl eval`` and ``grl record`` share: the run, how many episodes, the view, seed."""
     from guided_rl.experiments.loading import VIEWS
@@ -568,6 +590,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="the cells' variant: NAME for all, or ALGORITHM=NAME (repeatable), e.g. TRPO=sb3",
     )
     summ.add_argument("--out", required=True, help="the summary.csv to merge into")
+    comp = sub.add_parser(
+        "compare",
+        help="test every cell of a summary.csv against the thesis's (Welch's t-test)",
+        description="Every cell of a summary.csv that the thesis also has: the gap in the "
+        "thesis's seed standard deviations and Welch's t-test of the two means, as a Markdown "
+        "table (docs/report.md, 'Statistics').",
+    )
+    comp.add_argument("summary", help="a summary.csv written by grl report or grl summary")
+    comp.add_argument(
+        "--variant", action="append", help="only cells of this variant (repeatable), e.g. preset"
+    )
+    comp.add_argument("--csv", help="also write the table as CSV to this file")
     sub.add_parser("tasks", help="list the registered guided_rl tasks and their defaults")
     sub.add_parser("methods", help="list the methods (--regime values)")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
@@ -588,6 +622,7 @@ COMMANDS = {
     "eval": _eval,
     "record": _record,
     "summary": _summary,
+    "compare": _compare,
     "tasks": _tasks,
     "methods": _methods,
     "presets": _presets,

@@ -28,6 +28,7 @@ from guided_rl.analysis.stats import (
     stratified_bootstrap_ci,
     stratified_iqm,
     stratified_probability_of_improvement,
+    welch_test,
 )
 
 ROCK = "guided_rl/RockSample-4-4-v0"
@@ -251,6 +252,27 @@ def test_per_seed_last40_and_table(tree, report):
     assert (cell["thesis_mean"], cell["thesis_se"]) == (11.83, 0.30)
     # The thesis's cells without runs of ours are listed too (TRPO on RockSample).
     assert "TRPO" in set(table[table.task == "RockSample(4,4)"].algorithm)
+    # Against the thesis's cell (50 seeds): Welch's test and the gap in thesis seed SDs.
+    expected = sps.ttest_ind_from_stats(
+        30.5, np.std([29.5, 30.5, 31.5], ddof=1), 3, 11.83, 0.30 * np.sqrt(50), 50, equal_var=False
+    )
+    assert cell["welch_t"] == pytest.approx(expected.statistic)
+    assert cell["welch_p"] == pytest.approx(expected.pvalue)
+    assert cell["thesis_z"] == pytest.approx((30.5 - 11.83) / (0.30 * np.sqrt(50)))
+    text = report.read_text()
+    assert "| COPOS-guided | partial | +18.67 |" in text and "above the thesis" in text
+
+
+def test_welch_test_matches_scipy_and_refuses_single_seeds():
+    # From mean, SE and n only, as a reader of the thesis's tables has them.
+    got = welch_test(775.5, 98.6, 2, 1161.65, 75.75, 50)
+    want = sps.ttest_ind_from_stats(
+        775.5, 98.6 * np.sqrt(2), 2, 1161.65, 75.75 * np.sqrt(50), 50, equal_var=False
+    )
+    assert got[0] == pytest.approx(want.statistic) and got[2] == pytest.approx(want.pvalue)
+    assert 1 < got[1] < 3  # Welch-Satterthwaite: dominated by our two seeds
+    assert all(np.isnan(welch_test(677.0, float("nan"), 1, 1161.65, 75.75, 50)))
+    assert all(np.isnan(welch_test(1.0, 0.0, 3, 1.0, 0.0, 50)))
 
 
 def test_last_n_helpers():

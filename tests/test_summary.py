@@ -99,3 +99,62 @@ def test_summary_from_earlier_runs_csv_per_algorithm(tmp_path):
     assert table["values"].iloc[0] == "800 900"  # ordered by seed
     merge_summary(out, table)  # idempotent
     assert len(pd.read_csv(out)) == 1
+
+
+def _summary_file(tmp_path, rows):
+    frame = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+    path = tmp_path / "summary.csv"
+    frame.to_csv(path, index=False)
+    return path
+
+
+def _cell(observability, algorithm, variant, seeds, mean, se, thesis_mean, thesis_se):
+    """A Hopper row of a summary.csv."""
+    return dict(
+        task="Hopper", observability=observability, algorithm=algorithm, variant=variant,
+        seeds=seeds, steps=1_000_000, mean=mean, se=se, thesis_mean=thesis_mean,
+        thesis_se=thesis_se, values="",
+    )  # fmt: skip
+
+
+def test_compare_tests_each_cell_against_the_thesis(tmp_path, capsys):
+    from scipy import stats as sps
+
+    nan = float("nan")
+    path = _summary_file(
+        tmp_path,
+        [
+            # Hopper COPOS-guided: far below the thesis's 2219.61 ± 83.34 (50 seeds).
+            _cell("partial", "COPOS-guided", "preset", 5, 835.87, 231.41, 2219.61, 83.34),
+            # Hopper COPOS full: within the thesis's spread.
+            _cell("full", "COPOS", "preset", 4, 1845.82, 310.92, 1899.34, 81.80),
+            _cell("full", "PPO", "preset", 1, 676.9, nan, 1161.65, 75.75),
+            # No thesis cell: left out of the comparison.
+            _cell("partial", "COPOS", "asymmetric", 5, 1.0, 0.1, nan, nan),
+        ],
+    )
+    csv = tmp_path / "compare.csv"
+    assert main(["compare", str(path), "--csv", str(csv)]) == 0
+    out = capsys.readouterr().out
+    table = pd.read_csv(csv)
+    assert len(table) == 3 and "asymmetric" not in set(table["variant"])
+    guided = table[table.algorithm == "COPOS-guided"].iloc[0]
+    want = sps.ttest_ind_from_stats(
+        835.87, 231.41 * np.sqrt(5), 5, 2219.61, 83.34 * np.sqrt(50), 50, equal_var=False
+    )
+    assert guided["welch_p"] == pytest.approx(want.pvalue) and guided["verdict"] == "below"
+    assert table[table.algorithm == "COPOS"].iloc[0]["verdict"] == "n.s."
+    ppo = table[table.algorithm == "PPO"].iloc[0]
+    assert ppo["verdict"] == "1 seed" and np.isnan(ppo["welch_p"])
+    assert ppo["thesis_z"] == pytest.approx((676.9 - 1161.65) / (75.75 * np.sqrt(50)))
+    assert "| Hopper | partial | COPOS-guided | preset | 835.87 ± 231.41 (5) |" in out
+
+
+def test_compare_refuses_an_unknown_variant_and_a_file_that_is_not_a_summary(tmp_path, capsys):
+    path = _summary_file(tmp_path, [])
+    assert main(["compare", str(path), "--variant", "nope"]) == 2
+    assert "has variant nope (it has none)" in capsys.readouterr().err
+    bad = tmp_path / "other.csv"
+    bad.write_text("a,b\n1,2\n")
+    assert main(["compare", str(bad)]) == 2
+    assert "is not a summary" in capsys.readouterr().err

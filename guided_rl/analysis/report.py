@@ -22,6 +22,7 @@ from guided_rl.analysis.stats import (
     minmax_normalise,
     stratified_iqm,
     stratified_probability_of_improvement,
+    welch_test,
 )
 from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import algorithm_label
@@ -47,6 +48,10 @@ TABLE_COLUMNS = [
     "thesis_seeds",
     "n_runs",
     "n_unfinished",
+    "thesis_z",
+    "welch_t",
+    "welch_df",
+    "welch_p",
 ]
 AGGREGATE_COLUMNS = [
     "statistic",
@@ -74,6 +79,11 @@ def table_frame(runset: RunSet) -> pd.DataFrame:
     episode have none and are left out); ``n_runs`` counts every run and ``n_unfinished`` the
     runs without ``summary.json``. Thesis cells of the same tasks without runs of ours are
     included with NaN means, so that missing experiments show.
+
+    Against the thesis's cell: ``thesis_z`` is our mean minus the thesis's in units of the
+    thesis's seed standard deviation (its SE times the square root of its seeds), defined for
+    one seed of ours too; ``welch_t``, ``welch_df``, ``welch_p`` are Welch's t-test of the two
+    means (:func:`~guided_rl.analysis.stats.welch_test`), NaN below two seeds of ours.
     """
     runs = runset.runs
     thesis = load_thesis_results()
@@ -110,7 +120,19 @@ def table_frame(runset: RunSet) -> pd.DataFrame:
                 "n_unfinished": mine["n_unfinished"] if mine else 0,
             }
         )
+        rows[-1].update(_against_thesis(rows[-1]))
     return pd.DataFrame(rows, columns=TABLE_COLUMNS)
+
+
+def _against_thesis(row: dict) -> dict[str, float]:
+    """``thesis_z`` and Welch's test of one table row (see :func:`table_frame`)."""
+    n_thesis = row["thesis_seeds"]
+    thesis_sd = row["thesis_se"] * math.sqrt(n_thesis) if n_thesis else math.nan
+    z = (row["mean"] - row["thesis_mean"]) / thesis_sd if thesis_sd > 0 else math.nan
+    t, df, p = welch_test(
+        row["mean"], row["se"], row["n_seeds"], row["thesis_mean"], row["thesis_se"], n_thesis
+    )
+    return {"thesis_z": z, "welch_t": t, "welch_df": df, "welch_p": p}
 
 
 def normalised_scores(runset: RunSet) -> pd.DataFrame:
@@ -245,6 +267,7 @@ def _task_section(
             cells += [_ours_cell(row), _thesis_cell(row)]
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    lines += _against_thesis_section(rows)
     lines += _privileged_last40_section(task_runs)
     lines += _references_section(task, rows, task_runs)
     if task in figures:
@@ -253,6 +276,39 @@ def _task_section(
         lines.append("")
         lines.append(f"Figure: [{png}]({png}), [{pdf}]({pdf}).")
         lines.append("")
+    return lines
+
+
+def _verdict(row) -> str:
+    if math.isnan(row["welch_p"]):
+        return "one seed: no test"
+    if row["welch_p"] >= 0.05:
+        return "not significant (p ≥ 0.05)"
+    return "below the thesis" if row["welch_t"] < 0 else "above the thesis"
+
+
+def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
+    """Each cell with seeds of ours and a thesis value: how far apart, and is it significant."""
+    both = rows[(rows["n_seeds"] > 0) & rows["thesis_mean"].notna()]
+    if both.empty:
+        return []
+    lines = [
+        "Against the thesis: the difference of the means, the same in the thesis's seed "
+        "standard deviations (its SE × √seeds), and Welch's t-test of the two means (two-sided; "
+        "from each side's mean, SE and seeds).",
+        "",
+        "| Algorithm | observability | ours − thesis | in thesis SDs | Welch t (df) | p | verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for _, row in both.iterrows():
+        test = "—" if math.isnan(row["welch_t"]) else f"{row['welch_t']:.2f} ({row['welch_df']:.0f})"
+        p = "—" if math.isnan(row["welch_p"]) else f"{row['welch_p']:.3g}"
+        z = "—" if math.isnan(row["thesis_z"]) else f"{row['thesis_z']:+.2f}"
+        lines.append(
+            f"| {row['algorithm']} | {row['observability']} | "
+            f"{row['mean'] - row['thesis_mean']:+.2f} | {z} | {test} | {p} | {_verdict(row)} |"
+        )
+    lines.append("")
     return lines
 
 

@@ -27,6 +27,7 @@ __all__ = [
     "stratified_bootstrap_ci",
     "stratified_iqm",
     "stratified_probability_of_improvement",
+    "welch_test",
 ]
 
 N_BOOT = 2000
@@ -154,6 +155,27 @@ def _poi_batch(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     # x: (n_boot, m), y: (n_boot, k) -> (n_boot,) probabilities of improvement.
     diff = x[:, :, None] - y[:, None, :]
     return ((diff > 0) + 0.5 * (diff == 0)).mean(axis=(1, 2))
+
+
+def welch_test(
+    mean: float, se: float, n: int, other_mean: float, other_se: float, other_n: int
+) -> tuple[float, float, float]:
+    """Welch's t-test of two means given only as ``mean, standard error, n`` each.
+
+    ``t = (mean - other_mean) / sqrt(se^2 + other_se^2)``, degrees of freedom by
+    Welch-Satterthwaite, two-sided p-value. This is what a reader can do with a table of
+    "mean ± SE over n seeds" such as the thesis's. Returns ``(t, df, p)``, all NaN when
+    either side has fewer than two seeds or a missing or non-positive-total SE.
+    """
+    values = (mean, se, other_mean, other_se)
+    if n < 2 or other_n < 2 or not all(np.isfinite(values)):
+        return float("nan"), float("nan"), float("nan")
+    var, other_var = se**2, other_se**2
+    if var + other_var <= 0:
+        return float("nan"), float("nan"), float("nan")
+    t = (mean - other_mean) / np.sqrt(var + other_var)
+    df = (var + other_var) ** 2 / (var**2 / (n - 1) + other_var**2 / (other_n - 1))
+    return float(t), float(df), float(2 * sps.t.sf(abs(t), df))
 
 
 def minmax_normalise(values: np.ndarray, low: float, high: float) -> np.ndarray:

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.analysis.runs import load_thesis_results
-from guided_rl.analysis.stats import mean_se
+from guided_rl.analysis.stats import mean_se, welch_test
 
 SUMMARY_COLUMNS = [
     "task",
@@ -145,3 +145,102 @@ def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
     path.parent.mkdir(parents=True, exist_ok=True)
     merged.to_csv(path, index=False)
     return merged
+
+
+COMPARE_COLUMNS = [
+    "task",
+    "observability",
+    "algorithm",
+    "variant",
+    "seeds",
+    "mean",
+    "se",
+    "thesis_mean",
+    "thesis_se",
+    "thesis_seeds",
+    "thesis_z",
+    "welch_t",
+    "welch_df",
+    "welch_p",
+    "verdict",
+]
+
+
+def read_summary(path: str | Path) -> pd.DataFrame:
+    """A ``summary.csv`` as written by :func:`merge_summary`; a clear error for anything else."""
+    path = Path(path)
+    try:
+        table = pd.read_csv(
+            path, dtype={"values": str, "variant": str}, keep_default_na=False, na_values=[""]
+        )
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from None
+    missing = [c for c in SUMMARY_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(f"{path} is not a summary (lacks {', '.join(missing)})")
+    return table
+
+
+def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
+    """Every cell of a summary that the thesis also has, tested against the thesis's cell.
+
+    ``thesis_z``: our mean minus the thesis's in the thesis's seed standard deviations (its SE
+    times the square root of its seeds). ``welch_t``/``welch_df``/``welch_p``: Welch's t-test of
+    the two means from their mean, SE and seeds (NaN below two seeds of ours). ``verdict``:
+    ``below`` / ``above`` for p < 0.05, ``n.s.`` otherwise, ``1 seed`` without a test.
+    """
+    thesis = load_thesis_results()
+    seeds = {(r.task, r.observability, r.algorithm): int(r.seeds) for r in thesis.itertuples()}
+    rows = []
+    for row in summary.itertuples(index=False):
+        n_thesis = seeds.get((row.task, row.observability, row.algorithm))
+        if n_thesis is None or not np.isfinite(row.thesis_mean):
+            continue
+        thesis_sd = row.thesis_se * np.sqrt(n_thesis)
+        t, df, p = welch_test(
+            row.mean, row.se, int(row.seeds), row.thesis_mean, row.thesis_se, n_thesis
+        )
+        if not np.isfinite(p):
+            verdict = "1 seed" if row.seeds < 2 else "no test"
+        else:
+            verdict = "n.s." if p >= 0.05 else ("below" if t < 0 else "above")
+        rows.append(
+            {
+                "task": row.task,
+                "observability": row.observability,
+                "algorithm": row.algorithm,
+                "variant": row.variant,
+                "seeds": int(row.seeds),
+                "mean": row.mean,
+                "se": row.se,
+                "thesis_mean": row.thesis_mean,
+                "thesis_se": row.thesis_se,
+                "thesis_seeds": n_thesis,
+                "thesis_z": (row.mean - row.thesis_mean) / thesis_sd if thesis_sd > 0 else np.nan,
+                "welch_t": t,
+                "welch_df": df,
+                "welch_p": p,
+                "verdict": verdict,
+            }
+        )
+    return pd.DataFrame(rows, columns=COMPARE_COLUMNS)
+
+
+def against_thesis_markdown(table: pd.DataFrame) -> str:
+    """:func:`against_thesis` as a Markdown table (one line per cell)."""
+
+    def num(x: float, fmt: str) -> str:
+        return "—" if not np.isfinite(x) else format(x, fmt)
+
+    lines = [
+        "| task | obs. | algorithm | variant | ours (seeds) | thesis | in thesis SDs | p | verdict |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.itertuples(index=False):
+        ours = f"{r.mean:.2f}" + (f" ± {r.se:.2f}" if np.isfinite(r.se) else "")
+        lines.append(
+            f"| {r.task} | {r.observability} | {r.algorithm} | {r.variant} | {ours} ({r.seeds}) "
+            f"| {r.thesis_mean:.2f} ± {r.thesis_se:.2f} | {num(r.thesis_z, '+.2f')} "
+            f"| {num(r.welch_p, '.3g')} | {r.verdict} |"
+        )
+    return "\n".join(lines) + "\n"
