@@ -129,6 +129,8 @@ def test_compare_tests_each_cell_against_the_thesis(tmp_path, capsys):
             # Hopper COPOS full: within the thesis's spread.
             _cell("full", "COPOS", "preset", 4, 1845.82, 310.92, 1899.34, 81.80),
             _cell("full", "PPO", "preset", 1, 676.9, nan, 1161.65, 75.75),
+            # Every seed at the exit policy: the test takes our mean as exact, and says so.
+            _cell("partial", "TRPO", "preset", 4, 8.57, 0.0, 1038.55, 12.95),
             # No thesis cell: left out of the comparison.
             _cell("partial", "COPOS", "asymmetric", 5, 1.0, 0.1, nan, nan),
         ],
@@ -137,7 +139,8 @@ def test_compare_tests_each_cell_against_the_thesis(tmp_path, capsys):
     assert main(["compare", str(path), "--csv", str(csv)]) == 0
     out = capsys.readouterr().out
     table = pd.read_csv(csv)
-    assert len(table) == 3 and "asymmetric" not in set(table["variant"])
+    assert table[table.algorithm == "TRPO"].iloc[0]["verdict"] == "below (our seeds all equal)"
+    assert len(table) == 4 and "asymmetric" not in set(table["variant"])
     guided = table[table.algorithm == "COPOS-guided"].iloc[0]
     want = sps.ttest_ind_from_stats(
         835.87, 231.41 * np.sqrt(5), 5, 2219.61, 83.34 * np.sqrt(50), 50, equal_var=False

@@ -284,7 +284,9 @@ def _verdict(row) -> str:
         return "one seed: no test"
     if row["welch_p"] >= 0.05:
         return "not significant (p ≥ 0.05)"
-    return "below the thesis" if row["welch_t"] < 0 else "above the thesis"
+    verdict = "below the thesis" if row["welch_t"] < 0 else "above the thesis"
+    # With every seed equal Welch's test takes our mean as exact; the next seed could differ.
+    return verdict + (" (our seeds all equal)" if row["se"] == 0 else "")
 
 
 def _against_thesis_section(rows: pd.DataFrame) -> list[str]:

@@ -187,7 +187,8 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
     ``thesis_z``: our mean minus the thesis's in the thesis's seed standard deviations (its SE
     times the square root of its seeds). ``welch_t``/``welch_df``/``welch_p``: Welch's t-test of
     the two means from their mean, SE and seeds (NaN below two seeds of ours). ``verdict``:
-    ``below`` / ``above`` for p < 0.05, ``n.s.`` otherwise, ``1 seed`` without a test.
+    ``below`` / ``above`` for p < 0.05, ``n.s.`` otherwise, ``1 seed`` without a test, with
+    "(our seeds all equal)" added where our SE is 0 (the test then takes our mean as exact).
     """
     thesis = load_thesis_results()
     seeds = {(r.task, r.observability, r.algorithm): int(r.seeds) for r in thesis.itertuples()}
@@ -204,6 +205,9 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
             verdict = "1 seed" if row.seeds < 2 else "no test"
         else:
             verdict = "n.s." if p >= 0.05 else ("below" if t < 0 else "above")
+            if row.se == 0:
+                # Welch's test then takes our mean as exact: the next seed could differ.
+                verdict += " (our seeds all equal)"
         rows.append(
             {
                 "task": row.task,
