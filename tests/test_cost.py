@@ -68,3 +68,24 @@ def test_rate_key_ignores_seed_and_budget_only():
     )
     assert cost.rate_key(base) == cost.rate_key(same)
     assert cost.rate_key(base) != cost.rate_key(other)
+
+
+def test_the_rate_is_timed_in_cpu_time_not_on_the_wall_clock(monkeypatch):
+    # Core-hours are CPU time: a probe that shares its core with a running sweep must not
+    # measure the others' share. Fake clocks: CPU time moves 2 s per reading, the wall 100 s.
+    class Clock:
+        def __init__(self, tick):
+            self.now, self.tick = 0.0, tick
+
+        def __call__(self):
+            self.now += self.tick
+            return self.now
+
+    monkeypatch.setattr(cost.time, "process_time", Clock(2.0))
+    monkeypatch.setattr(cost.time, "perf_counter", Clock(100.0))
+    config = TrainConfig(
+        task="guided_rl/RockSample-4-4-v0", algo="trpo", regime="partial", steps=2000, seed=0,
+        n_envs=2, algo_kwargs={"n_steps": 100},
+    )
+    # One timed iteration of 2 x 100 steps between two readings of the CPU clock.
+    assert cost.measure_rate(config) == pytest.approx(200 / 2.0)

@@ -1,7 +1,11 @@
 """What a sweep will cost on this machine, before it runs (``grl sweep --dry-run``).
 
-The rate of a run (environment steps per second, one core) is measured by training a copy of
-its setting for a few seconds in memory: nothing is written to the sweep's folder. Rates are
+The rate of a run (environment steps per second of one core) is measured by training a copy of
+its setting for a few seconds in memory: nothing is written to the sweep's folder. It is timed
+in the process's CPU time, not on the wall clock: the projection is in core-hours, and CPU time
+does not count the time other processes (a sweep already running) take from the probe. Timed
+on the wall clock with two trainings on a 2-core machine, a RockSample COPOS probe measured
+about half the rate it trains at. Rates are
 kept per machine in ``$GRL_CACHE_DIR/rates.json`` (default ``~/.cache/guided_rl``), keyed by
 what changes the cost of a step (task, algorithm, regime, batch and network settings; not the
 seed or the budget), so a second dry run is instant. ``--remeasure`` measures again.
@@ -33,8 +37,12 @@ def cache_file() -> Path:
 
 
 def machine() -> str:
-    """A name for this machine's kind of core: rates measured on another one do not apply."""
-    return f"{platform.node()}|{platform.processor() or platform.machine()}|{os.cpu_count()}"
+    """A name for this machine's kind of core: rates measured on another one do not apply.
+
+    It ends in the clock the rates were timed with (``cpu``), so that the cache's earlier
+    wall-clock rates are measured again rather than reused."""
+    core = platform.processor() or platform.machine()
+    return f"{platform.node()}|{core}|{os.cpu_count()}|cpu"
 
 
 def rate_key(config: TrainConfig) -> str:
@@ -92,9 +100,9 @@ def measure_rate(config: TrainConfig) -> float:
         else:
             warmup, timed = _OFF_POLICY_WARMUP, _OFF_POLICY_STEPS
         model.learn(warmup, callback=callback)
-        start = time.perf_counter()
+        start = time.process_time()  # the core-seconds of this process (all its threads)
         model.learn(timed, callback=callback, reset_num_timesteps=False)
-        return timed / (time.perf_counter() - start)
+        return timed / max(time.process_time() - start, 1e-9)
     finally:
         venv.close()
 
