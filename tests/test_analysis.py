@@ -25,6 +25,7 @@ from guided_rl.analysis.stats import (
     last_n_mean,
     mean_se,
     probability_of_improvement,
+    seeds_to_resolve,
     stratified_bootstrap_ci,
     stratified_iqm,
     stratified_probability_of_improvement,
@@ -680,3 +681,17 @@ def test_learning_curve_axes_clip_the_warm_up_only_when_it_would_flatten_the_res
     assert 7 < low < 7.7 and 10.5 <= high < 11  # the -80 of the warm-up is off the axis
     steady = 8.0 + grid / 500
     assert warmup_limits(grid, [(steady - 0.5, steady + 0.5)]) is None
+
+
+def test_seeds_to_resolve_a_gap_and_when_none_can():
+    z = sps.norm.ppf(0.975) + sps.norm.ppf(0.8)  # 2.80
+    # Hopper PPO full: a gap of 386 against 1161.65 ± 75.75, seeds spread by 536.
+    n = seeds_to_resolve(-386.19, 536.0, 75.75)
+    assert n == np.ceil(536.0**2 / ((386.19 / z) ** 2 - 75.75**2)) == 22
+    # With n seeds the test statistic reaches z; with one fewer it does not.
+    assert 386.19 / np.sqrt(536.0**2 / n + 75.75**2) >= z
+    assert 386.19 / np.sqrt(536.0**2 / (n - 1) + 75.75**2) < z
+    # The thesis's own SE too large: 2.8 x 77.4 > 182, no number of seeds resolves it.
+    assert np.isinf(seeds_to_resolve(-182.19, 547.0, 77.4))
+    assert np.isnan(seeds_to_resolve(0.0, 547.0, 77.4))
+    assert np.isnan(seeds_to_resolve(10.0, float("nan"), 77.4))

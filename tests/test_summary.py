@@ -149,6 +149,11 @@ def test_compare_tests_each_cell_against_the_thesis(tmp_path, capsys):
     assert table[table.algorithm == "COPOS"].iloc[0]["verdict"] == "n.s."
     ppo = table[table.algorithm == "PPO"].iloc[0]
     assert ppo["verdict"] == "1 seed" and np.isnan(ppo["welch_p"])
+    # 80% power at the 5% level for the gap 484.75, seeds spread as the thesis's (535.6)
+    z = sps.norm.ppf(0.975) + sps.norm.ppf(0.8)
+    sd = 75.75 * np.sqrt(50)
+    assert ppo["seeds_to_resolve"] == np.ceil(sd**2 / ((484.75 / z) ** 2 - 75.75**2)) == 12
+    assert np.isinf(table[table.algorithm == "COPOS"].iloc[0]["seeds_to_resolve"])
     assert ppo["thesis_z"] == pytest.approx((676.9 - 1161.65) / (75.75 * np.sqrt(50)))
     assert "| Hopper | partial | COPOS-guided | preset | 835.87 ± 231.41 (5) |" in out
 

@@ -27,6 +27,7 @@ __all__ = [
     "stratified_bootstrap_ci",
     "stratified_iqm",
     "stratified_probability_of_improvement",
+    "seeds_to_resolve",
     "welch_test",
 ]
 
@@ -176,6 +177,23 @@ def welch_test(
     t = (mean - other_mean) / np.sqrt(var + other_var)
     df = (var + other_var) ** 2 / (var**2 / (n - 1) + other_var**2 / (other_n - 1))
     return float(t), float(df), float(2 * sps.t.sf(abs(t), df))
+
+
+def seeds_to_resolve(
+    gap: float, sd: float, other_se: float, alpha: float = ALPHA, power: float = 0.8
+) -> float:
+    """Seeds of ours that would detect a difference of ``gap`` from a mean known to
+    ``± other_se``, with seeds spread by ``sd``: the smallest ``n`` with
+    ``|gap| / sqrt(sd^2/n + other_se^2) >= z(1 - alpha/2) + z(power)`` (normal approximation).
+
+    ``inf`` when even infinitely many seeds cannot (the other side's SE alone is too large),
+    NaN when an input is missing or ``gap`` is 0.
+    """
+    if not all(np.isfinite((gap, sd, other_se))) or gap == 0 or sd <= 0:
+        return float("nan")
+    z = sps.norm.ppf(1 - alpha / 2) + sps.norm.ppf(power)
+    room = (gap / z) ** 2 - other_se**2  # what our SE squared may be at most
+    return float("inf") if room <= 0 else float(np.ceil(sd**2 / room))
 
 
 def minmax_normalise(values: np.ndarray, low: float, high: float) -> np.ndarray:

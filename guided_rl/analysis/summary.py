@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.analysis.runs import load_thesis_results
-from guided_rl.analysis.stats import mean_se, welch_test
+from guided_rl.analysis.stats import mean_se, seeds_to_resolve, welch_test
 
 SUMMARY_COLUMNS = [
     "task",
@@ -163,6 +163,7 @@ COMPARE_COLUMNS = [
     "welch_df",
     "welch_p",
     "verdict",
+    "seeds_to_resolve",
 ]
 
 
@@ -189,6 +190,9 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
     the two means from their mean, SE and seeds (NaN below two seeds of ours). ``verdict``:
     ``below`` / ``above`` for p < 0.05, ``n.s.`` otherwise, ``1 seed`` without a test, with
     "(our seeds all equal)" added where our SE is 0 (the test then takes our mean as exact).
+    ``seeds_to_resolve``: how many seeds of ours would detect the present gap (5% level, 80%
+    power) if our seeds spread as the thesis's do (:func:`~guided_rl.analysis.stats.seeds_to_resolve`);
+    ``inf`` where the thesis's own SE is too large for any number of ours.
     """
     thesis = load_thesis_results()
     seeds = {(r.task, r.observability, r.algorithm): int(r.seeds) for r in thesis.itertuples()}
@@ -225,9 +229,18 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
                 "welch_df": df,
                 "welch_p": p,
                 "verdict": verdict,
+                "seeds_to_resolve": seeds_to_resolve(
+                    row.mean - row.thesis_mean, thesis_sd, row.thesis_se
+                ),
             }
         )
     return pd.DataFrame(rows, columns=COMPARE_COLUMNS)
+
+
+def _seeds_text(n: float) -> str:
+    if np.isnan(n):
+        return "—"
+    return "none can" if np.isinf(n) else f"{int(n)}"
 
 
 def against_thesis_markdown(table: pd.DataFrame) -> str:
@@ -237,14 +250,15 @@ def against_thesis_markdown(table: pd.DataFrame) -> str:
         return "—" if not np.isfinite(x) else format(x, fmt)
 
     lines = [
-        "| task | obs. | algorithm | variant | ours (seeds) | thesis | in thesis SDs | p | verdict |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| task | obs. | algorithm | variant | ours (seeds) | thesis | in thesis SDs | p | verdict "
+        "| seeds to resolve |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in table.itertuples(index=False):
         ours = f"{r.mean:.2f}" + (f" ± {r.se:.2f}" if np.isfinite(r.se) else "")
         lines.append(
             f"| {r.task} | {r.observability} | {r.algorithm} | {r.variant} | {ours} ({r.seeds}) "
             f"| {r.thesis_mean:.2f} ± {r.thesis_se:.2f} | {num(r.thesis_z, '+.2f')} "
-            f"| {num(r.welch_p, '.3g')} | {r.verdict} |"
+            f"| {num(r.welch_p, '.3g')} | {r.verdict} | {_seeds_text(r.seeds_to_resolve)} |"
         )
     return "\n".join(lines) + "\n"
