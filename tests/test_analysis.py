@@ -260,6 +260,7 @@ def test_per_seed_last40_and_table(tree, report):
     assert cell["welch_t"] == pytest.approx(expected.statistic)
     assert cell["welch_p"] == pytest.approx(expected.pvalue)
     assert cell["thesis_z"] == pytest.approx((30.5 - 11.83) / (0.30 * np.sqrt(50)))
+    assert cell["seeds_to_resolve"] == seeds_to_resolve(30.5 - 11.83, 0.30 * np.sqrt(50), 0.30)
     text = report.read_text()
     assert "| COPOS-guided | partial | +18.67 |" in text and "above the thesis" in text
 

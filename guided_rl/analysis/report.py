@@ -20,10 +20,12 @@ from guided_rl.analysis.stats import (
     N_BOOT,
     mean_se,
     minmax_normalise,
+    seeds_to_resolve,
     stratified_iqm,
     stratified_probability_of_improvement,
     welch_test,
 )
+from guided_rl.analysis.summary import seeds_text
 from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
@@ -52,6 +54,7 @@ TABLE_COLUMNS = [
     "welch_t",
     "welch_df",
     "welch_p",
+    "seeds_to_resolve",
 ]
 AGGREGATE_COLUMNS = [
     "statistic",
@@ -83,7 +86,9 @@ def table_frame(runset: RunSet) -> pd.DataFrame:
     Against the thesis's cell: ``thesis_z`` is our mean minus the thesis's in units of the
     thesis's seed standard deviation (its SE times the square root of its seeds), defined for
     one seed of ours too; ``welch_t``, ``welch_df``, ``welch_p`` are Welch's t-test of the two
-    means (:func:`~guided_rl.analysis.stats.welch_test`), NaN below two seeds of ours.
+    means (:func:`~guided_rl.analysis.stats.welch_test`), NaN below two seeds of ours;
+    ``seeds_to_resolve`` the seeds of ours that would detect the gap with 80% power if they
+    spread as the thesis's (:func:`~guided_rl.analysis.stats.seeds_to_resolve`).
     """
     runs = runset.runs
     thesis = load_thesis_results()
@@ -132,7 +137,8 @@ def _against_thesis(row: dict) -> dict[str, float]:
     t, df, p = welch_test(
         row["mean"], row["se"], row["n_seeds"], row["thesis_mean"], row["thesis_se"], n_thesis
     )
-    return {"thesis_z": z, "welch_t": t, "welch_df": df, "welch_p": p}
+    need = seeds_to_resolve(row["mean"] - row["thesis_mean"], thesis_sd, row["thesis_se"])
+    return {"thesis_z": z, "welch_t": t, "welch_df": df, "welch_p": p, "seeds_to_resolve": need}
 
 
 def normalised_scores(runset: RunSet) -> pd.DataFrame:
@@ -297,10 +303,12 @@ def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
     lines = [
         "Against the thesis: the difference of the means, the same in the thesis's seed "
         "standard deviations (its SE × √seeds), and Welch's t-test of the two means (two-sided; "
-        "from each side's mean, SE and seeds).",
+        "from each side's mean, SE and seeds); the seeds of ours that would detect the gap at the "
+        "5% level with 80% power if they spread as the thesis's (docs/report.md).",
         "",
-        "| Algorithm | observability | ours − thesis | in thesis SDs | Welch t (df) | p | verdict |",
-        "|---|---|---|---|---|---|---|",
+        "| Algorithm | observability | ours − thesis | in thesis SDs | Welch t (df) | p | verdict "
+        "| seeds to resolve |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for _, row in both.iterrows():
         test = "—" if math.isnan(row["welch_t"]) else f"{row['welch_t']:.2f} ({row['welch_df']:.0f})"
@@ -308,7 +316,8 @@ def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
         z = "—" if math.isnan(row["thesis_z"]) else f"{row['thesis_z']:+.2f}"
         lines.append(
             f"| {row['algorithm']} | {row['observability']} | "
-            f"{row['mean'] - row['thesis_mean']:+.2f} | {z} | {test} | {p} | {_verdict(row)} |"
+            f"{row['mean'] - row['thesis_mean']:+.2f} | {z} | {test} | {p} | {_verdict(row)} "
+            f"| {seeds_text(row['seeds_to_resolve'])} |"
         )
     lines.append("")
     return lines

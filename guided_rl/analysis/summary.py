@@ -237,7 +237,8 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=COMPARE_COLUMNS)
 
 
-def _seeds_text(n: float) -> str:
+def seeds_text(n: float) -> str:
+    """A ``seeds_to_resolve`` value as a table shows it: ``—``, ``none can`` or the number."""
     if np.isnan(n):
         return "—"
     return "none can" if np.isinf(n) else f"{int(n)}"
@@ -259,6 +260,6 @@ def against_thesis_markdown(table: pd.DataFrame) -> str:
         lines.append(
             f"| {r.task} | {r.observability} | {r.algorithm} | {r.variant} | {ours} ({r.seeds}) "
             f"| {r.thesis_mean:.2f} ± {r.thesis_se:.2f} | {num(r.thesis_z, '+.2f')} "
-            f"| {num(r.welch_p, '.3g')} | {r.verdict} | {_seeds_text(r.seeds_to_resolve)} |"
+            f"| {num(r.welch_p, '.3g')} | {r.verdict} | {seeds_text(r.seeds_to_resolve)} |"
         )
     return "\n".join(lines) + "\n"
