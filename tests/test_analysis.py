@@ -262,7 +262,7 @@ def test_per_seed_last40_and_table(tree, report):
     assert cell["thesis_z"] == pytest.approx((30.5 - 11.83) / (0.30 * np.sqrt(50)))
     assert cell["seeds_to_resolve"] == seeds_to_resolve(30.5 - 11.83, 0.30 * np.sqrt(50), 0.30)
     text = report.read_text()
-    assert "| COPOS-guided | partial | +18.67 |" in text and "above the thesis" in text
+    assert "| COPOS-guided | partial | +18.67 |" in text and "| above |" in text
 
 
 def test_welch_test_matches_scipy_and_refuses_single_seeds():

@@ -20,12 +20,11 @@ from guided_rl.analysis.stats import (
     N_BOOT,
     mean_se,
     minmax_normalise,
-    seeds_to_resolve,
     stratified_iqm,
     stratified_probability_of_improvement,
-    welch_test,
+    thesis_comparison,
 )
-from guided_rl.analysis.summary import seeds_text
+from guided_rl.analysis.summary import seeds_text, verdict
 from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
@@ -130,15 +129,11 @@ def table_frame(runset: RunSet) -> pd.DataFrame:
 
 
 def _against_thesis(row: dict) -> dict[str, float]:
-    """``thesis_z`` and Welch's test of one table row (see :func:`table_frame`)."""
-    n_thesis = row["thesis_seeds"]
-    thesis_sd = row["thesis_se"] * math.sqrt(n_thesis) if n_thesis else math.nan
-    z = (row["mean"] - row["thesis_mean"]) / thesis_sd if thesis_sd > 0 else math.nan
-    t, df, p = welch_test(
-        row["mean"], row["se"], row["n_seeds"], row["thesis_mean"], row["thesis_se"], n_thesis
-    )
-    need = seeds_to_resolve(row["mean"] - row["thesis_mean"], thesis_sd, row["thesis_se"])
-    return {"thesis_z": z, "welch_t": t, "welch_df": df, "welch_p": p, "seeds_to_resolve": need}
+    """The comparison numbers of one table row (see :func:`table_frame`)."""
+    return thesis_comparison(
+        row["mean"], row["se"], row["n_seeds"], row["thesis_mean"], row["thesis_se"],
+        row["thesis_seeds"],
+    )  # fmt: skip
 
 
 def normalised_scores(runset: RunSet) -> pd.DataFrame:
@@ -285,16 +280,6 @@ def _task_section(
     return lines
 
 
-def _verdict(row) -> str:
-    if math.isnan(row["welch_p"]):
-        return "one seed: no test"
-    if row["welch_p"] >= 0.05:
-        return "not significant (p ≥ 0.05)"
-    verdict = "below the thesis" if row["welch_t"] < 0 else "above the thesis"
-    # With every seed equal Welch's test takes our mean as exact; the next seed could differ.
-    return verdict + (" (our seeds all equal)" if row["se"] == 0 else "")
-
-
 def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
     """Each cell with seeds of ours and a thesis value: how far apart, and is it significant."""
     both = rows[(rows["n_seeds"] > 0) & rows["thesis_mean"].notna()]
@@ -314,9 +299,10 @@ def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
         test = "—" if math.isnan(row["welch_t"]) else f"{row['welch_t']:.2f} ({row['welch_df']:.0f})"
         p = "—" if math.isnan(row["welch_p"]) else f"{row['welch_p']:.3g}"
         z = "—" if math.isnan(row["thesis_z"]) else f"{row['thesis_z']:+.2f}"
+        said = verdict(row, row["se"], int(row["n_seeds"]))
         lines.append(
             f"| {row['algorithm']} | {row['observability']} | "
-            f"{row['mean'] - row['thesis_mean']:+.2f} | {z} | {test} | {p} | {_verdict(row)} "
+            f"{row['mean'] - row['thesis_mean']:+.2f} | {z} | {test} | {p} | {said} "
             f"| {seeds_text(row['seeds_to_resolve'])} |"
         )
     lines.append("")

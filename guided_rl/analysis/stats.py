@@ -28,6 +28,7 @@ __all__ = [
     "stratified_iqm",
     "stratified_probability_of_improvement",
     "seeds_to_resolve",
+    "thesis_comparison",
     "welch_test",
 ]
 
@@ -194,6 +195,25 @@ def seeds_to_resolve(
     z = sps.norm.ppf(1 - alpha / 2) + sps.norm.ppf(power)
     room = (gap / z) ** 2 - other_se**2  # what our SE squared may be at most
     return float("inf") if room <= 0 else float(np.ceil(sd**2 / room))
+
+
+def thesis_comparison(
+    mean: float, se: float, n: int, thesis_mean: float, thesis_se: float, thesis_n: int
+) -> dict[str, float]:
+    """Our cell (mean, SE, seeds) against a published one: ``thesis_z`` (the gap in the
+    published seed standard deviation, its SE times the square root of its seeds),
+    ``welch_t``, ``welch_df``, ``welch_p`` (:func:`welch_test`) and ``seeds_to_resolve``
+    (:func:`seeds_to_resolve` with our seeds spread as the published ones)."""
+    sd = thesis_se * np.sqrt(thesis_n) if thesis_n else float("nan")
+    gap = mean - thesis_mean
+    t, df, p = welch_test(mean, se, n, thesis_mean, thesis_se, thesis_n)
+    return {
+        "thesis_z": float(gap / sd) if sd > 0 else float("nan"),
+        "welch_t": t,
+        "welch_df": df,
+        "welch_p": p,
+        "seeds_to_resolve": seeds_to_resolve(gap, sd, thesis_se),
+    }
 
 
 def minmax_normalise(values: np.ndarray, low: float, high: float) -> np.ndarray:

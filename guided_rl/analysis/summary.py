@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.analysis.runs import load_thesis_results
-from guided_rl.analysis.stats import mean_se, seeds_to_resolve, welch_test
+from guided_rl.analysis.stats import mean_se, thesis_comparison
 
 SUMMARY_COLUMNS = [
     "task",
@@ -201,17 +201,9 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
         n_thesis = seeds.get((row.task, row.observability, row.algorithm))
         if n_thesis is None or not np.isfinite(row.thesis_mean):
             continue
-        thesis_sd = row.thesis_se * np.sqrt(n_thesis)
-        t, df, p = welch_test(
+        numbers = thesis_comparison(
             row.mean, row.se, int(row.seeds), row.thesis_mean, row.thesis_se, n_thesis
         )
-        if not np.isfinite(p):
-            verdict = "1 seed" if row.seeds < 2 else "no test"
-        else:
-            verdict = "n.s." if p >= 0.05 else ("below" if t < 0 else "above")
-            if row.se == 0:
-                # Welch's test then takes our mean as exact: the next seed could differ.
-                verdict += " (our seeds all equal)"
         rows.append(
             {
                 "task": row.task,
@@ -224,17 +216,22 @@ def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
                 "thesis_mean": row.thesis_mean,
                 "thesis_se": row.thesis_se,
                 "thesis_seeds": n_thesis,
-                "thesis_z": (row.mean - row.thesis_mean) / thesis_sd if thesis_sd > 0 else np.nan,
-                "welch_t": t,
-                "welch_df": df,
-                "welch_p": p,
-                "verdict": verdict,
-                "seeds_to_resolve": seeds_to_resolve(
-                    row.mean - row.thesis_mean, thesis_sd, row.thesis_se
-                ),
+                **numbers,
+                "verdict": verdict(numbers, row.se, int(row.seeds)),
             }
         )
     return pd.DataFrame(rows, columns=COMPARE_COLUMNS)
+
+
+def verdict(numbers: dict[str, float], se: float, seeds: int) -> str:
+    """``below`` / ``above`` the thesis for Welch's p < 0.05, ``n.s.`` otherwise, ``1 seed``
+    without a test; "(our seeds all equal)" added where our SE is 0, since the test then
+    takes our mean as exact and the next seed could differ."""
+    p, t = numbers["welch_p"], numbers["welch_t"]
+    if not np.isfinite(p):
+        return "1 seed" if seeds < 2 else "no test"
+    text = "n.s." if p >= 0.05 else ("below" if t < 0 else "above")
+    return text + (" (our seeds all equal)" if se == 0 and p < 0.05 else "")
 
 
 def seeds_text(n: float) -> str:
