@@ -7,6 +7,9 @@
   precipice" (rliable): the interquartile mean (IQM) of per-task normalised scores and the
   probability of improvement, both with stratified-bootstrap confidence intervals (seeds are
   resampled within each task, so every task keeps its number of runs).
+- Against a published cell given as mean ± SE over n seeds (the thesis's tables): Welch's
+  t-test from the two summaries, the gap in the published seed standard deviation, and how
+  many seeds of ours would resolve the gap (``thesis_comparison``).
 """
 
 from __future__ import annotations
