@@ -121,6 +121,24 @@ def test_ppo_scales_rewards_and_logs_them_unscaled():
     assert float(model.policy.features_extractor.obs_count) == pytest.approx(1e-4 + 512)
 
 
+def test_ppo_learning_rate_schedule_linear_falls_to_zero_over_the_budget():
+    # baselines' later ppo2/defaults.py: lr = 3e-4 * f, f from 1 to 0 over the budget.
+    model = BaselinesPPO(
+        "MlpPolicy", LinearReward(), n_steps=128, batch_size=64, seed=0,
+        learning_rate=3e-4, learning_rate_schedule="linear",
+    )  # fmt: skip
+    model.learn(512)  # 4 iterations; SB3 sets the step size before each update
+    # the last update ran with the progress left after its rollout: 1 - 512/512 = 0
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(0.0)
+    assert model.lr_schedule(1.0) == pytest.approx(3e-4)
+    assert model.lr_schedule(0.25) == pytest.approx(0.75e-4)
+    constant = BaselinesPPO("MlpPolicy", LinearReward(), n_steps=128, batch_size=64, seed=0)
+    constant.learn(256)
+    assert constant.policy.optimizer.param_groups[0]["lr"] == pytest.approx(3e-4)
+    with pytest.raises(ValueError, match="learning_rate_schedule must be one of constant, linear"):
+        BaselinesPPO("MlpPolicy", LinearReward(), learning_rate_schedule="cosine")
+
+
 def test_ppo_logs_the_task_rewards_not_the_scaled_ones(tmp_path):
     env = Monitor(LinearReward(reward_scale=1000.0))
     model = BaselinesPPO("MlpPolicy", env, n_steps=256, batch_size=64, seed=0)

@@ -26,7 +26,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
-from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.utils import LinearSchedule, explained_variance
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from torch.nn import functional as F
 
@@ -310,9 +310,15 @@ class BaselinesPPO(PPO):
     :param obs_clip: clip of the filtered observations (10); ``None`` disables the filter
     :param reward_clip: clip of the scaled rewards (10); ``None`` disables reward scaling
 
+    :param learning_rate_schedule: ``constant`` (the thesis's table A.2 and ppo2's ``run_mujoco.py``) or
+        ``linear``: the step size falls linearly from ``learning_rate`` to 0 over the budget,
+        as in baselines' later ``ppo2/defaults.py`` (``lr=lambda f: 3e-4 * f``)
+
     ``clip_range_vf`` (SB3's keyword) is the value clip; left ``None`` it is ``clip_range``, as
     in ppo2.
     """
+
+    LR_SCHEDULES = ("constant", "linear")
 
     def __init__(
         self,
@@ -320,8 +326,18 @@ class BaselinesPPO(PPO):
         env: Any,
         obs_clip: float | None = 10.0,
         reward_clip: float | None = 10.0,
+        learning_rate_schedule: str = "constant",
         **kwargs: Any,
     ):
+        if learning_rate_schedule not in self.LR_SCHEDULES:
+            raise ValueError(
+                f"ppo: learning_rate_schedule must be one of {', '.join(self.LR_SCHEDULES)}, "
+                f"got {learning_rate_schedule!r}"
+            )
+        if learning_rate_schedule == "linear":
+            # SB3 calls it with progress_remaining, 1 at the start and 0 at the budget's end.
+            kwargs["learning_rate"] = LinearSchedule(kwargs.get("learning_rate", 3e-4), 0.0, 1.0)
+        self.learning_rate_schedule = learning_rate_schedule
         if obs_clip is not None:
             kwargs["policy_kwargs"] = _with_filter(
                 kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-8, count0=1e-4
