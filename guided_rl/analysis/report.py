@@ -24,7 +24,15 @@ from guided_rl.analysis.stats import (
     stratified_probability_of_improvement,
     thesis_comparison,
 )
-from guided_rl.analysis.summary import seeds_text, verdict
+from guided_rl.analysis.summary import (
+    dash,
+    merge_summary,
+    parse_variants,
+    preset_mismatch,
+    seeds_text,
+    summary_rows,
+    verdict,
+)
 from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
@@ -297,8 +305,7 @@ def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
     ]
     for _, row in both.iterrows():
         test = "—" if math.isnan(row["welch_t"]) else f"{row['welch_t']:.2f} ({row['welch_df']:.0f})"
-        p = "—" if math.isnan(row["welch_p"]) else f"{row['welch_p']:.3g}"
-        z = "—" if math.isnan(row["thesis_z"]) else f"{row['thesis_z']:+.2f}"
+        p, z = dash(row["welch_p"], ".3g"), dash(row["thesis_z"], "+.2f")
         said = verdict(row, row["se"], int(row["n_seeds"]))
         lines.append(
             f"| {row['algorithm']} | {row['observability']} | "
@@ -541,10 +548,6 @@ def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
 
 def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> None:
     """Every finished run summarised as variant ``preset`` must be exactly what a preset makes."""
-    import json
-
-    from guided_rl.analysis.summary import preset_mismatch
-
     named = runs["algorithm"].map(lambda a: variants.get(a, variants.get(""))) == "preset"
     for path in runs[runs["finished"].astype(bool) & named]["path"]:
         config = json.loads((Path(path) / "config.json").read_text())
@@ -590,8 +593,6 @@ def build_report(
     """
     runset = load_runs(list(paths), skip_broken=True)
     if summary is not None:
-        from guided_rl.analysis.summary import parse_variants
-
         variants = parse_variants(variant)
         _check_preset_runs(runset.runs, variants)
     out = Path(out)
@@ -636,7 +637,5 @@ def build_report(
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     if summary is not None:
-        from guided_rl.analysis.summary import merge_summary, summary_rows
-
         merge_summary(summary, summary_rows(runset.runs, variants))
     return report

@@ -124,18 +124,28 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
 
 
+def read_summary(path: str | Path) -> pd.DataFrame:
+    """A ``summary.csv`` as written by :func:`merge_summary`; a clear error for anything else."""
+    path = Path(path)
+    try:
+        # variant as text: a file whose variants all look numeric ("2") must still match them
+        table = pd.read_csv(
+            path, dtype={"values": str, "variant": str}, keep_default_na=False, na_values=[""]
+        )
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from None
+    missing = [c for c in SUMMARY_COLUMNS if c not in table.columns]
+    if missing:
+        raise ValueError(f"{path} is not a summary (lacks {', '.join(missing)})")
+    return table
+
+
 def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
     """Write ``rows`` into the summary at ``path``: rows of the same cell and variant are
     replaced, all others kept; sorted by task, observability, algorithm, variant."""
     path = Path(path)
     if path.exists():
-        # variant as text: a file whose variants all look numeric ("2") must still match them
-        old = pd.read_csv(
-            path, dtype={"values": str, "variant": str}, keep_default_na=False, na_values=[""]
-        )
-        missing = [c for c in SUMMARY_COLUMNS if c not in old.columns]
-        if missing:
-            raise ValueError(f"{path} is not a summary (lacks {', '.join(missing)})")
+        old = read_summary(path)
         keys = set(map(tuple, rows[_KEY].itertuples(index=False)))
         keep = [tuple(r) not in keys for r in old[_KEY].itertuples(index=False)]
         merged = pd.concat([old[keep][SUMMARY_COLUMNS], rows], ignore_index=True)
@@ -165,21 +175,6 @@ COMPARE_COLUMNS = [
     "verdict",
     "seeds_to_resolve",
 ]
-
-
-def read_summary(path: str | Path) -> pd.DataFrame:
-    """A ``summary.csv`` as written by :func:`merge_summary`; a clear error for anything else."""
-    path = Path(path)
-    try:
-        table = pd.read_csv(
-            path, dtype={"values": str, "variant": str}, keep_default_na=False, na_values=[""]
-        )
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-        raise ValueError(f"cannot read {path}: {err}") from None
-    missing = [c for c in SUMMARY_COLUMNS if c not in table.columns]
-    if missing:
-        raise ValueError(f"{path} is not a summary (lacks {', '.join(missing)})")
-    return table
 
 
 def against_thesis(summary: pd.DataFrame) -> pd.DataFrame:
@@ -234,6 +229,11 @@ def verdict(numbers: dict[str, float], se: float, seeds: int) -> str:
     return text + (" (our seeds all equal)" if se == 0 and p < 0.05 else "")
 
 
+def dash(x: float, fmt: str) -> str:
+    """``x`` formatted with ``fmt``, or ``—`` where it is not a finite number."""
+    return format(x, fmt) if np.isfinite(x) else "—"
+
+
 def seeds_text(n: float) -> str:
     """A ``seeds_to_resolve`` value as a table shows it: ``—``, ``none can`` or the number."""
     if np.isnan(n):
@@ -243,10 +243,6 @@ def seeds_text(n: float) -> str:
 
 def against_thesis_markdown(table: pd.DataFrame) -> str:
     """:func:`against_thesis` as a Markdown table (one line per cell)."""
-
-    def num(x: float, fmt: str) -> str:
-        return "—" if not np.isfinite(x) else format(x, fmt)
-
     lines = [
         "| task | obs. | algorithm | variant | ours (seeds) | thesis | in thesis SDs | p | verdict "
         "| seeds to resolve |",
@@ -256,7 +252,7 @@ def against_thesis_markdown(table: pd.DataFrame) -> str:
         ours = f"{r.mean:.2f}" + (f" ± {r.se:.2f}" if np.isfinite(r.se) else "")
         lines.append(
             f"| {r.task} | {r.observability} | {r.algorithm} | {r.variant} | {ours} ({r.seeds}) "
-            f"| {r.thesis_mean:.2f} ± {r.thesis_se:.2f} | {num(r.thesis_z, '+.2f')} "
-            f"| {num(r.welch_p, '.3g')} | {r.verdict} | {seeds_text(r.seeds_to_resolve)} |"
+            f"| {r.thesis_mean:.2f} ± {r.thesis_se:.2f} | {dash(r.thesis_z, '+.2f')} "
+            f"| {dash(r.welch_p, '.3g')} | {r.verdict} | {seeds_text(r.seeds_to_resolve)} |"
         )
     return "\n".join(lines) + "\n"
