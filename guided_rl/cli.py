@@ -425,7 +425,7 @@ def _summary(args: argparse.Namespace, argv: list[str]) -> int:
     frames = []
     for name in args.runs_csv:
         try:
-            frames.append(pd.read_csv(name))
+            frames.append(pd.read_csv(name).assign(source=name))
         except (OSError, pd.errors.ParserError) as err:
             raise ValueError(f"cannot read {name}: {err}") from None
     merged = merge_summary(args.out, summary_rows(pd.concat(frames), parse_variants(args.variant)))
@@ -580,7 +580,9 @@ def build_parser() -> argparse.ArgumentParser:
         "summary",
         help="merge the cells of earlier reports' runs.csv into a summary.csv",
         description="Cells of reports whose run folders are not on this machine, from their "
-        "runs.csv (finished runs only), merged into a summary.csv under a variant name.",
+        "runs.csv (finished runs only), merged into a summary.csv under a variant name. Several "
+        "runs.csv make one cell of all their seeds (e.g. seeds 0-3 of one session's report and "
+        "seed 4 of a later one); a seed given twice is refused.",
     )
     summ.add_argument("runs_csv", nargs="+", help="runs.csv files written by grl report")
     summ.add_argument(

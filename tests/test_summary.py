@@ -101,6 +101,34 @@ def test_summary_from_earlier_runs_csv_per_algorithm(tmp_path):
     assert len(pd.read_csv(out)) == 1
 
 
+def _runs_csv(path, seeds, last40):
+    pd.DataFrame(
+        {
+            "task": "Hopper", "algorithm": "PPO", "observability": "full", "seed": seeds,
+            "finished": True, "steps": 1e6, "last40": last40,
+        }
+    ).to_csv(path, index=False)  # fmt: skip
+    return str(path)
+
+
+def test_summary_combines_the_seeds_of_several_reports_and_refuses_a_seed_twice(tmp_path, capsys):
+    first = _runs_csv(tmp_path / "first.csv", [0, 1, 2, 3], [677.0, 874.0, 785.0, 696.0])
+    later = _runs_csv(tmp_path / "later.csv", [4], [700.0])
+    out = tmp_path / "summary.csv"
+    assert main(["summary", first, later, "--variant", "preset", "--out", str(out)]) == 0
+    row = pd.read_csv(out, dtype={"values": str}).iloc[0]
+    assert row["seeds"] == 5 and row["values"] == "677 874 785 696 700"
+    assert row["mean"] == pytest.approx(np.mean([677, 874, 785, 696, 700]))
+
+    again = _runs_csv(tmp_path / "again.csv", [3, 5], [1.0, 2.0])
+    before = out.read_text()
+    assert main(["summary", first, again, "--variant", "preset", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Hopper full PPO: seed 3 appears more than once" in err[0]
+    assert "first.csv" in err[0] and "again.csv" in err[0]
+    assert out.read_text() == before  # nothing written
+
+
 def _summary_file(tmp_path, rows):
     frame = pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
     path = tmp_path / "summary.csv"

@@ -100,6 +100,7 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
         ["task", "observability", "algorithm"], sort=True
     ):
         group = group.sort_values("seed")
+        _refuse_repeated_seeds(group, f"{task} {observability} {algorithm}")
         values = group["last40"].to_numpy(float)
         mean, se, n = mean_se(values)
         theirs = ref.get((task, observability, algorithm))
@@ -122,6 +123,19 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
+
+
+def _refuse_repeated_seeds(group: pd.DataFrame, cell: str) -> None:
+    """One seed counts once: a cell combined from several ``runs.csv`` (the seeds of one
+    session and those added in a later one) must not hold a seed twice."""
+    repeated = group["seed"][group["seed"].duplicated()]
+    if len(repeated):
+        seed = repeated.iloc[0]
+        where = ""
+        if "source" in group:
+            sources = group.loc[group["seed"] == seed, "source"].astype(str).unique()
+            where = f" (in {' and '.join(sources)})"
+        raise ValueError(f"{cell}: seed {seed} appears more than once{where}")
 
 
 def read_summary(path: str | Path) -> pd.DataFrame:
