@@ -472,6 +472,10 @@ def test_every_run_listed_with_its_evaluation(tmp_path):
     (done / "summary.json").write_text(
         json.dumps({**summary, "wall_time_s": 90.0, "resumed_from_step": 3000})
     )
+    config = json.loads((done / "config.json").read_text())
+    system = {"git_commit": "1234abcdef", "mujoco": "3.1.6", "numpy": "1.26.4", "torch": "2.13.0+cpu"}
+    config["_meta"] = {**config["_meta"], "system": system}
+    (done / "config.json").write_text(json.dumps(config))
     # Two evaluations; only the last (step 400) counts, in the task's metric (discounted).
     (done / "eval.csv").write_text(
         "step,policy,episodes,mean_return,std_return,mean_discounted_return,mean_length\n"
@@ -492,6 +496,10 @@ def test_every_run_listed_with_its_evaluation(tmp_path):
     report = build_report([tmp_path], tmp_path / "out", n_boot=50)
     runs = pd.read_csv(tmp_path / "out" / "runs.csv").set_index("seed")
     assert runs.loc[1, "path"] == "done"
+    # where each seed came from travels with runs.csv (the run folders do not)
+    assert runs.loc[1, "code"] == "1234abc"
+    assert runs.loc[1, "stack"] == "mujoco=3.1.6 numpy=1.26.4 torch=2.13.0+cpu"
+    assert pd.isna(runs.loc[0, "code"])  # config.json says nothing: empty
     assert runs.loc[1, "last40"] == pytest.approx(np.arange(10.0, 50.0).mean() / 10)
     assert (runs.loc[1, "eval_step"], runs.loc[1, "eval_deterministic"]) == (400, 7.25)
     assert runs.loc[1, "eval_stochastic"] == 6.5

@@ -124,7 +124,7 @@ def test_summary_combines_the_seeds_of_several_reports_and_refuses_a_seed_twice(
     before = out.read_text()
     assert main(["summary", first, again, "--variant", "preset", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Hopper full PPO: seed 3 appears more than once" in err[0]
+    assert len(err) == 1 and "Hopper full PPO: seed 3 appears in more than one runs.csv" in err[0]
     assert "first.csv" in err[0] and "again.csv" in err[0]
     assert out.read_text() == before  # nothing written
 

@@ -468,6 +468,8 @@ RUN_COLUMNS = (
     "eval_stochastic",
     "wall_minutes",
     "resumed_from_step",
+    "code",
+    "stack",
     "path",
 )
 

@@ -362,10 +362,27 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "env_kwargs": json.dumps(config.get("env_kwargs") or {}, sort_keys=True),
         # Of the last session only when the run was resumed (from ``resumed_from_step``).
         "wall_minutes": float(summary.get("wall_time_s") or np.nan) / 60.0,
+        # Which code and software stack made the run, so that seeds combined from several
+        # reports (grl summary) say where each came from (the same seed on another MuJoCo or
+        # NumPy build is another run: docs/results.md, "another software stack").
+        **_provenance(config),
         "resumed_from_step": float(summary.get("resumed_from_step") or np.nan),
         **final_eval,
     }
     return row, episodes, progress
+
+
+# The libraries whose builds change what a run computes (config.json's ``_meta.system``).
+STACK_LIBRARIES = ("mujoco", "box2d", "numpy", "scipy", "torch", "gymnasium", "stable_baselines3")
+
+
+def _provenance(config: dict) -> dict[str, str]:
+    """``code``: the git commit (7 characters) of the code that made the run; ``stack``: the
+    versions of :data:`STACK_LIBRARIES` it ran on. Empty where config.json does not say."""
+    system = (config.get("_meta") or {}).get("system") or {}
+    commit = system.get("git_commit") or ""
+    stack = " ".join(f"{name}={system[name]}" for name in STACK_LIBRARIES if system.get(name))
+    return {"code": commit[:7], "stack": stack}
 
 
 def _check_summary(folder: Path, summary: dict, metric: str, values: np.ndarray) -> None:

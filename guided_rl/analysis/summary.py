@@ -126,16 +126,18 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
 
 
 def _refuse_repeated_seeds(group: pd.DataFrame, cell: str) -> None:
-    """One seed counts once: a cell combined from several ``runs.csv`` (the seeds of one
-    session and those added in a later one) must not hold a seed twice."""
-    repeated = group["seed"][group["seed"].duplicated()]
+    """One seed counts once across reports: a cell combined from several ``runs.csv`` (the
+    seeds of one session and those added in a later one, ``source`` naming each file) must not
+    hold a seed that two of them have. Within one report a repeated seed is that report's
+    business (it warns of it in its run table)."""
+    if "source" not in group:
+        return
+    sources = group.groupby("seed")["source"].nunique()
+    repeated = sources[sources > 1]
     if len(repeated):
-        seed = repeated.iloc[0]
-        where = ""
-        if "source" in group:
-            sources = group.loc[group["seed"] == seed, "source"].astype(str).unique()
-            where = f" (in {' and '.join(sources)})"
-        raise ValueError(f"{cell}: seed {seed} appears more than once{where}")
+        seed = repeated.index[0]
+        files = group.loc[group["seed"] == seed, "source"].astype(str).unique()
+        raise ValueError(f"{cell}: seed {seed} appears in more than one runs.csv ({' and '.join(files)})")
 
 
 def read_summary(path: str | Path) -> pd.DataFrame:
