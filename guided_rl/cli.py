@@ -240,6 +240,15 @@ def _add_sweep(sub) -> None:
         help="distill runs without --teacher: train each its own teacher first, for this share "
         "of the budget (the student gets the rest), e.g. 0.5",
     )
+    p.add_argument(
+        "--finished-in",
+        action="append",
+        metavar="RUNS_CSV",
+        dest="finished_in",
+        default=[],
+        help="a report's runs.csv (repeatable): its finished runs are not trained again, e.g. "
+        "the seeds an earlier machine ran (run folders do not travel; runs.csv does)",
+    )
     p.add_argument("--workers", type=int, default=2, help="parallel runs (local backend)")
     p.add_argument("--backend", default="local", help="local (default) or ray")
     p.add_argument("--address", help="Ray cluster address host:port (default: start Ray here)")
@@ -320,7 +329,12 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
     if args.dry_run:
         return _dry_run(plan(configs, Path(args.out)), args)
     status = run_sweep(
-        configs, args.out, workers=args.workers, backend=args.backend, address=args.address
+        configs,
+        args.out,
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
+        finished_in=args.finished_in,
     )
     return 0 if all(s == "finished" for s in status.values()) else 1
 
@@ -328,7 +342,13 @@ def _sweep(args: argparse.Namespace, argv: list[str]) -> int:
 def _dry_run(runs, args: argparse.Namespace) -> int:
     """List a sweep's runs and project its cost from rates measured on this machine."""
     from guided_rl.experiments.cost import project, steps_to_train
+    from guided_rl.experiments.sweep import finished_elsewhere
 
+    elsewhere = finished_elsewhere(runs, args.finished_in)
+    for run in runs:
+        if run.name in elsewhere:
+            print(f"{run.name}  finished in {elsewhere[run.name]}")
+    runs = [run for run in runs if run.name not in elsewhere]
     todo = [(run, steps_to_train(run.config, run.out)) for run in runs]
     for run, steps in todo:
         taught = run.config.teacher_steps

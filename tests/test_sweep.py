@@ -229,3 +229,47 @@ def test_sweep_env_set_merges_over_the_preset_task_options(tmp_path, capsys):
     assert main([*argv, "--set", "n_stepz=10", "--out", str(tmp_path / "typo")]) == 2
     assert "copos has no parameter 'n_stepz' (did you mean 'n_steps'?)" in capsys.readouterr().err
     assert not (tmp_path / "typo").exists()
+
+
+def test_a_new_machine_trains_only_the_seeds_a_reports_runs_csv_lacks(tmp_path, capsys):
+    """Run folders do not travel, a report's runs.csv does: ``--finished-in`` skips the runs
+    it holds finished with the same setting, and trains the rest."""
+    import pandas as pd
+
+    from guided_rl.analysis import build_report
+
+    tiny = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "partial",
+            "--steps", "1000", "--set", "n_steps=250", "--workers", "1"]  # fmt: skip
+    first = tmp_path / "first"
+    assert main(["sweep", *tiny, "--seeds", "1", "--out", str(first)]) == 0
+    build_report([first], tmp_path / "report", n_boot=20)
+    runs_csv = tmp_path / "report" / "runs.csv"
+    assert pd.read_csv(runs_csv)["setting"].str.contains('"steps": 1000').all()
+    capsys.readouterr()
+
+    later = tmp_path / "later"
+    assert main(["sweep", *tiny, "--seeds", "2", "--finished-in", str(runs_csv), "--out", str(later)]) == 0
+    out = capsys.readouterr().out
+    assert f"2 runs, 1 finished (1 of them in {runs_csv}), 1 to do" in out
+    assert not (later / "RockSample-4-4" / "trpo-partial" / "seed0").exists()
+    assert (later / "RockSample-4-4" / "trpo-partial" / "seed1" / "summary.json").exists()
+
+    # another setting (here a hyperparameter) is another run: nothing is skipped
+    argv = ["sweep", *tiny, "--seeds", "1", "--finished-in", str(runs_csv), "--dry-run", "--no-cost"]
+    assert main([*argv, "--out", str(tmp_path / "dry")]) == 0
+    assert "finished in" in capsys.readouterr().out
+    assert main([*argv, "--set", "target_kl=0.02", "--out", str(tmp_path / "dry")]) == 0
+    assert "finished in" not in capsys.readouterr().out
+    # a runs.csv of an earlier report, without the setting column: task, seed and budget decide
+    pd.read_csv(runs_csv).drop(columns=["setting"]).to_csv(tmp_path / "old.csv", index=False)
+    assert main([*argv[:-3], str(tmp_path / "old.csv"), "--dry-run", "--no-cost", "--set",
+                 "target_kl=0.02", "--out", str(tmp_path / "dry")]) == 0  # fmt: skip
+    assert "finished in" in capsys.readouterr().out
+
+    # a file that is not a runs.csv: one line, before anything is written
+    (tmp_path / "notes.csv").write_text("a,b\n1,2\n")
+    bad = tmp_path / "bad"
+    assert main(["sweep", *tiny, "--finished-in", str(tmp_path / "notes.csv"), "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is not a report's runs.csv (lacks task, algorithm" in err[0]
+    assert not bad.exists()

@@ -470,6 +470,7 @@ RUN_COLUMNS = (
     "resumed_from_step",
     "code",
     "stack",
+    "setting",
     "path",
 )
 

@@ -52,6 +52,46 @@ def plan(configs: list[TrainConfig], out: Path) -> list[SweepRun]:
     return runs
 
 
+# What a runs.csv row must hold to stand for a planned run (runs.csv files written by grl report).
+_FINISHED_COLUMNS = ("task", "algorithm", "observability", "seed", "finished", "budget")
+
+
+def finished_elsewhere(runs: list[SweepRun], tables: list[str | Path]) -> dict[str, str]:
+    """``{run name: runs.csv}`` for the planned runs that a report's ``runs.csv`` already holds
+    finished: the same task, algorithm, observability (the thesis's naming), seed and budget,
+    and, where the file has a ``setting`` column, the same setting (an earlier report's file
+    may lack it: then the other fields decide). Run folders do not travel between machines; a
+    report's runs.csv does, so a sweep on a new machine trains only the seeds still missing.
+    """
+    import pandas as pd
+
+    from guided_rl.analysis.runs import run_setting, thesis_labels
+
+    done: dict[tuple, tuple[str, str | None]] = {}
+    for table in tables:
+        try:
+            frame = pd.read_csv(table, dtype={"setting": str}, keep_default_na=False)
+        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+            raise ValueError(f"cannot read {table}: {err}") from None
+        missing = [c for c in _FINISHED_COLUMNS if c not in frame.columns]
+        if missing:
+            raise ValueError(f"{table} is not a report's runs.csv (lacks {', '.join(missing)})")
+        finished = frame[frame["finished"].astype(str).str.lower() == "true"]
+        for row in finished.itertuples(index=False):
+            key = (row.task, row.algorithm, row.observability, int(row.seed), int(float(row.budget)))
+            setting = getattr(row, "setting", "") or None
+            done.setdefault(key, (str(table), setting))
+    found = {}
+    for run in runs:
+        c = run.config
+        key = (*thesis_labels(c.task, c.algo, c.regime), c.seed, c.steps_with_own_teacher)
+        if key in done:
+            table, setting = done[key]
+            if setting is None or setting == run_setting(c.to_dict()):
+                found[run.name] = table
+    return found
+
+
 def _check_runnable(configs: list[TrainConfig]) -> None:
     """Fail before anything starts on an option that would stop runs at their start (a typo
     in ``--set`` or ``--env-set``); seeds do not matter, so each setting is checked once."""
@@ -81,12 +121,14 @@ def run_sweep(
     backend: str = "local",
     address: str | None = None,
     echo: Callable[[str], None] = _print,
+    finished_in: list[str | Path] = (),
 ) -> dict[str, str]:
     """Run every config; return ``{run name: "finished" | "failed: ..."}``.
 
     ``local``: at most ``workers`` processes at a time on this machine. ``ray``: one Ray task
     per run (1 CPU each) on the cluster at ``address`` (``host:port``); the run folders must be
-    on a file system every node sees.
+    on a file system every node sees. Runs that a report's ``runs.csv`` in ``finished_in``
+    holds finished (:func:`finished_elsewhere`) count as finished and are not trained.
     """
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
@@ -100,12 +142,15 @@ def run_sweep(
             from guided_rl.experiments.train import _check_same_config
 
             _check_same_config(run.config, run.out)
+    here = [r for r in runs if run_state(r.out) != "finished"]
+    elsewhere = finished_elsewhere(here, list(finished_in))
     out.mkdir(parents=True, exist_ok=True)
-    todo = [r for r in runs if run_state(r.out) != "finished"]
+    todo = [r for r in here if r.name not in elsewhere]
     status = {r.name: "finished" for r in runs if r not in todo}
     resumable = sum(run_state(r.out) == "resumable" for r in todo)
+    where = f" ({len(elsewhere)} of them in {', '.join(map(str, finished_in))})" if elsewhere else ""
     echo(
-        f"grl sweep: {len(runs)} runs, {len(status)} finished, {len(todo)} to do "
+        f"grl sweep: {len(runs)} runs, {len(status)} finished{where}, {len(todo)} to do "
         f"({resumable} to resume), backend {backend}"
     )
     if todo:
