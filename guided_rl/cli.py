@@ -394,7 +394,15 @@ def _add_report(sub) -> None:
         description="Per-task tables next to the thesis's values, learning and "
         "entropy curves, aggregate statistics, a Markdown report.",
     )
-    p.add_argument("runs", nargs="+", help="run folders or folders containing runs")
+    p.add_argument("runs", nargs="*", help="run folders or folders containing runs")
+    p.add_argument(
+        "--earlier",
+        action="append",
+        default=[],
+        metavar="RUNS_CSV",
+        help="an earlier report's runs.csv (repeatable) whose run folders are not here: its "
+        "finished runs join the tables and statistics (not the curves)",
+    )
     p.add_argument("--out", required=True, help="folder for the report")
     p.add_argument("--n-boot", type=int, default=2000, dest="n_boot", help="bootstrap samples")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed")
@@ -419,7 +427,9 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
     from guided_rl.analysis.report import build_report
 
     runs = args.runs
-    if args.finished_only:
+    if not runs and not args.earlier:
+        raise ValueError("give run folders, or an earlier report's runs.csv with --earlier")
+    if args.finished_only and runs:
         from guided_rl.analysis.runs import find_runs
 
         runs = [r for r in find_runs(args.runs) if (Path(r) / "summary.json").exists()]
@@ -432,6 +442,7 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
         seed=args.seed,
         summary=args.summary,
         variant=args.variant or ["preset"],
+        earlier=args.earlier,
     )
     print(f"grl report: wrote {path}" + (f" and {args.summary}" if args.summary else ""))
     return 0

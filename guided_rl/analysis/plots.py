@@ -92,6 +92,8 @@ def task_curves(
         (runset.episodes, "curve") if source == "episodes" else (runset.progress, "entropy")
     )
     runs = runset.runs[runset.runs["task"] == task]
+    if "earlier" in runs:  # runs known from an earlier report's runs.csv have no curves
+        runs = runs[~runs["earlier"].astype(bool)]
     out = {}
     for (observability, algorithm), group in runs.groupby(
         ["observability", "algorithm"], sort=True

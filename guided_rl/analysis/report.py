@@ -15,7 +15,13 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.analysis.plots import plot_tasks
-from guided_rl.analysis.runs import LAST_N, RunSet, load_runs, load_thesis_results
+from guided_rl.analysis.runs import (
+    LAST_N,
+    RunSet,
+    add_earlier_runs,
+    load_runs,
+    load_thesis_results,
+)
 from guided_rl.analysis.stats import (
     N_BOOT,
     mean_se,
@@ -157,7 +163,12 @@ def normalised_scores(runset: RunSet) -> pd.DataFrame:
 
 
 def _by_task(group: pd.DataFrame) -> dict[str, np.ndarray]:
-    return {task: g["score"].to_numpy(float) for task, g in group.groupby("task", sort=True)}
+    """Scores per task, by seed: the bootstrap draws the same seeds whatever order the runs
+    were found in (folders, or an earlier report's runs.csv)."""
+    return {
+        task: g.sort_values("seed", kind="stable")["score"].to_numpy(float)
+        for task, g in group.groupby("task", sort=True)
+    }
 
 
 def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
@@ -477,7 +488,8 @@ RUN_COLUMNS = (
 
 def runs_root(runs: pd.DataFrame) -> Path:
     """The deepest folder that holds every run (the run table's paths are relative to it)."""
-    paths = [os.path.abspath(p) for p in runs["path"]]
+    here = runs[~runs["earlier"].astype(bool)] if "earlier" in runs else runs
+    paths = [os.path.abspath(p) for p in here["path"]] or [os.path.abspath(".")]
     root = os.path.commonpath(paths)
     return Path(os.path.dirname(root) if len(paths) == 1 else root)
 
@@ -489,7 +501,11 @@ def runs_frame(runs: pd.DataFrame) -> pd.DataFrame:
     frame = runs.sort_values(["task", "algorithm", "observability", "seed"]).loc[
         :, list(RUN_COLUMNS)
     ]
-    frame["path"] = [Path(os.path.relpath(p, root)).as_posix() for p in frame["path"]]
+    earlier = runs.loc[frame.index, "earlier"].astype(bool) if "earlier" in runs else False
+    frame["path"] = [
+        p if e else Path(os.path.relpath(p, root)).as_posix()
+        for p, e in zip(frame["path"], np.broadcast_to(earlier, len(frame)), strict=True)
+    ]
     return frame.reset_index(drop=True)
 
 
@@ -552,13 +568,46 @@ def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
 def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> None:
     """Every finished run summarised as variant ``preset`` must be exactly what a preset makes."""
     named = runs["algorithm"].map(lambda a: variants.get(a, variants.get(""))) == "preset"
-    for path in runs[runs["finished"].astype(bool) & named]["path"]:
-        config = json.loads((Path(path) / "config.json").read_text())
+    for row in runs[runs["finished"].astype(bool) & named].itertuples():
+        path = row.path
+        if getattr(row, "earlier", False):
+            # A run of an earlier report: checked through its recorded setting where its
+            # runs.csv has one (older files do not; their own report checked them).
+            if not row.setting:
+                continue
+            config = {**json.loads(row.setting), "algo": row.algo, "regime": row.regime,
+                      "seed": int(row.seed)}  # fmt: skip
+        else:
+            config = json.loads((Path(path) / "config.json").read_text())
         mismatch = preset_mismatch(config)
         if mismatch:
             raise ValueError(
                 f"{path} is not a preset run ({mismatch}); name its variant with --variant"
             )
+
+
+def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
+    """The report's word on the runs it knows only from earlier reports' runs.csv."""
+    n = int(runs["earlier"].astype(bool).sum()) if "earlier" in runs else 0
+    if not n:
+        return []
+    files = ", ".join(f"`{f}`" for f in earlier)
+    return [
+        f"{n} of these runs come from earlier reports ({files}), whose run folders are on "
+        "another machine: they are in the tables and statistics with their last-40 scores and "
+        "last evaluations, not in the curves (their paths below name the file).",
+        "",
+    ]
+
+
+def _no_runs() -> RunSet:
+    """A run set without runs (a report made from earlier reports' runs.csv alone)."""
+    return RunSet(
+        runs=pd.DataFrame(columns=["run", "path", "earlier", "task", "algorithm", "observability",
+                                   "seed", "setting"]),  # fmt: skip
+        episodes=pd.DataFrame(columns=["run", "step", "curve"]),
+        progress=pd.DataFrame(columns=["run", "step", "entropy"]),
+    )
 
 
 def build_report(
@@ -568,6 +617,7 @@ def build_report(
     seed: int = 0,
     summary: str | Path | None = None,
     variant: str | list[str] = "preset",
+    earlier: list[str | Path] = (),
 ) -> Path:
     """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
 
@@ -579,13 +629,17 @@ def build_report(
     of :data:`RUN_COLUMNS`) and ``figures/<task>.png`` / ``.pdf``.
 
     Args:
-        paths: run folders or trees of them (searched recursively).
+        paths: run folders or trees of them (searched recursively); may be empty when
+            ``earlier`` is given.
         out: output folder (created).
         n_boot: bootstrap resamples for bands and CIs.
         seed: seed of every bootstrap; the same inputs and seed give identical files.
         summary: a ``summary.csv`` to merge this report's finished cells into (see
             :mod:`guided_rl.analysis.summary`), as variant ``variant`` (``NAME`` or a list of
             ``NAME`` / ``ALGORITHM=NAME``); runs named ``preset`` must be exactly a preset's.
+        earlier: ``runs.csv`` files of earlier reports whose run folders are not here: their
+            finished runs join the tables and statistics, not the curves
+            (:func:`~guided_rl.analysis.runs.add_earlier_runs`).
 
     Returns:
         The path of ``report.md``.
@@ -594,7 +648,10 @@ def build_report(
         ValueError: a path does not exist, no run folder is found, or a run's file cannot be
             read (the message names the file).
     """
-    runset = load_runs(list(paths), skip_broken=True)
+    runset = load_runs(list(paths), skip_broken=True) if paths or not earlier else _no_runs()
+    runset = add_earlier_runs(runset, list(earlier))
+    if runset.runs.empty:
+        raise ValueError("no finished run in " + ", ".join(map(str, earlier)))
     if summary is not None:
         variants = parse_variants(variant)
         _check_preset_runs(runset.runs, variants)
@@ -618,6 +675,7 @@ def build_report(
             f"on {runs['task'].nunique()} task(s). Bootstrap: {n_boot} resamples, seed {seed}."
         ),
         "",
+        *_earlier_note(runs, earlier),
         (
             f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
             "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "

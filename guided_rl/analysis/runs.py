@@ -336,6 +336,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     row = {
         "run": index,
         "path": str(folder),
+        "earlier": False,  # True for a run known only from an earlier report's runs.csv
         "task_id": config["task"],
         "algo": config["algo"],
         "regime": config["regime"],
@@ -511,4 +512,124 @@ def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -
         episodes=pd.concat(episodes, ignore_index=True),
         progress=pd.concat(progress, ignore_index=True),
         excluded=tuple(excluded),
+    )
+
+
+# --------------------------------------------------------------------------- earlier reports
+# What a runs.csv row must hold to join a report (runs.csv files written by grl report).
+EARLIER_COLUMNS = ("task", "algorithm", "observability", "seed", "finished", "steps", "budget",
+                   "episodes", "last40")  # fmt: skip
+
+
+def _algo_and_regime(algorithm: str, observability: str) -> tuple[str, str]:
+    """``("COPOS-guided", "partial")`` -> ``("copos", "guided")``: the thesis's naming back to
+    grl's (the inverse of :func:`thesis_labels` on the algorithm and observability)."""
+    from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_label
+    from guided_rl.methods import METHODS
+
+    view = "partial" if observability == "noisy" else observability
+    for algo in ALGORITHMS:
+        for name, method in METHODS.items():
+            if algorithm_label(algo) + method.label == algorithm and method.test_view == view:
+                return algo, name
+    raise ValueError(f"no algorithm and method of grl is called {algorithm} ({observability})")
+
+
+def _task_id(task: str, setting: dict) -> str:
+    if setting.get("task"):
+        return str(setting["task"])
+    ids = [task_id for task_id, entry in TASKS.items() if entry.report_name == task]
+    if len(ids) != 1:
+        raise ValueError(f"cannot tell which task {task!r} is (a runs.csv row without a setting)")
+    return ids[0]
+
+
+def _read_runs_csv(path: Path) -> pd.DataFrame:
+    try:
+        frame = pd.read_csv(path, dtype={"setting": str, "code": str, "stack": str, "path": str})
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from None
+    missing = [c for c in EARLIER_COLUMNS if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path} is not a report's runs.csv (lacks {', '.join(missing)})")
+    return frame
+
+
+def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
+    """``runset`` plus the finished runs of earlier reports' ``runs.csv`` (``earlier`` True):
+    run folders stay on the machine that trained them, a report's runs.csv travels. Those runs
+    join the tables and statistics with their last-40 scores; they have no curves.
+
+    A row's setting (the ``setting`` column of newer files) is checked like a folder's: one cell
+    must not mix settings. A row of an older file, without one, takes its cell's setting from
+    this report's run folders (the caller vouches for it by giving the file). A seed that
+    two sources hold in one cell is refused, naming both.
+    """
+    runs = runset.runs
+    taken = {
+        (r.task, r.algorithm, r.observability, int(r.seed)): str(r.path) for r in runs.itertuples()
+    }
+    cell_settings = {
+        key: group["setting"].iloc[0]
+        for key, group in runs.groupby(["task", "algorithm", "observability"])
+    }
+    rows = []
+    for table in tables:
+        frame = _read_runs_csv(Path(table))
+        for row in frame[frame["finished"].astype(str).str.lower() == "true"].to_dict("records"):
+            cell = (row["task"], row["algorithm"], row["observability"])
+            key = (*cell, int(row["seed"]))
+            if key in taken:
+                raise ValueError(
+                    f"{' '.join(cell)}: seed {key[3]} is in {taken[key]} and in {table}"
+                )
+            taken[key] = str(table)
+            text = row.get("setting")
+            text = text if isinstance(text, str) and text else cell_settings.get(cell, "")
+            setting = json.loads(text) if text else {}
+            algo, regime = _algo_and_regime(row["algorithm"], row["observability"])
+            rows.append(
+                {
+                    **{c: row.get(c, np.nan) for c in ("eval_step", "eval_deterministic",
+                                                        "eval_stochastic", "wall_minutes",
+                                                        "resumed_from_step")},  # fmt: skip
+                    "run": len(runs) + len(rows),
+                    "path": f"{table}: {row.get('path', '')}",
+                    "earlier": True,
+                    "task_id": _task_id(row["task"], setting),
+                    "algo": algo,
+                    "regime": regime,
+                    "seed": int(row["seed"]),
+                    "budget": float(row["budget"]),
+                    "teacher_steps": float(setting.get("teacher_steps") or 0),
+                    "task": row["task"],
+                    "algorithm": row["algorithm"],
+                    "observability": row["observability"],
+                    "metric": task_metric(row["task"]),
+                    "finished": True,
+                    "steps": float(row["steps"]),
+                    "episodes": int(row["episodes"]),
+                    "last40": float(row["last40"]),
+                    "last40_full_share": float("nan"),
+                    "setting": text,
+                    "env_kwargs": json.dumps(setting.get("env_kwargs") or {}, sort_keys=True),
+                    "code": row.get("code") if isinstance(row.get("code"), str) else "",
+                    "stack": row.get("stack") if isinstance(row.get("stack"), str) else "",
+                }
+            )
+    if not rows:
+        return runset
+    added = pd.DataFrame(rows)
+    frame = added if runs.empty else pd.concat([runs, added], ignore_index=True)
+    frame["finished"] = frame["finished"].astype(bool)
+    frame["earlier"] = frame["earlier"].astype(bool)
+    for key, group in frame.groupby(["task", "algorithm", "observability"]):
+        settings = sorted(set(group["setting"]) - {""})
+        if len(settings) > 1:
+            raise ValueError(
+                f"the runs of {' / '.join(key)} differ in {_setting_differences(settings)}: "
+                "report them separately"
+            )
+    return RunSet(
+        runs=frame, episodes=runset.episodes, progress=runset.progress, excluded=runset.excluded
     )

@@ -1,0 +1,107 @@
+"""Reports across machines: an earlier report's runs.csv joins a report (``--earlier``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from guided_rl.analysis import build_report
+from guided_rl.cli import main
+from tests.test_analysis import HOPPER, ROCK, make_run
+from tests.test_summary import _preset_run
+
+
+def _runs(root, seeds, offset=0.0):
+    """COPOS partial and guided Hopper runs of ``seeds``, each with its own level of return."""
+    for seed in seeds:
+        for regime, level in (("partial", 100.0), ("guided", 150.0)):
+            returns = level + 10.0 * seed + offset + np.arange(60.0)
+            make_run(root, f"{regime}-{seed}", HOPPER, "copos", regime, seed, returns)
+    return root
+
+
+def test_a_report_with_an_earlier_runs_csv_has_the_numbers_of_one_report_of_all_runs(tmp_path):
+    first = _runs(tmp_path / "first", [0, 1, 2])
+    later = _runs(tmp_path / "later", [3, 4])
+    build_report([first], tmp_path / "report-first", n_boot=50)
+    earlier = tmp_path / "report-first" / "runs.csv"
+
+    build_report([later], tmp_path / "joined", n_boot=50, earlier=[earlier])
+    build_report([first, later], tmp_path / "all", n_boot=50)
+    for name in ("tables.csv", "aggregate.csv"):
+        joined = pd.read_csv(tmp_path / "joined" / name)
+        together = pd.read_csv(tmp_path / "all" / name)
+        pd.testing.assert_frame_equal(joined, together)
+    table = pd.read_csv(tmp_path / "joined" / "tables.csv").set_index("algorithm")
+    assert table.loc["COPOS-guided", "n_seeds"] == 5
+
+    runs = pd.read_csv(tmp_path / "joined" / "runs.csv")
+    assert runs["path"].str.startswith(str(earlier)).sum() == 6  # the earlier runs name their file
+    text = (tmp_path / "joined" / "report.md").read_text()
+    assert "6 of these runs come from earlier reports" in text
+    # the earlier report's runs.csv alone remakes its numbers
+    build_report([], tmp_path / "again", n_boot=50, earlier=[earlier])
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "again" / "tables.csv"),
+        pd.read_csv(tmp_path / "report-first" / "tables.csv"),
+    )
+
+
+def test_earlier_runs_are_refused_for_a_seed_twice_or_another_setting(tmp_path, capsys):
+    first = _runs(tmp_path / "first", [0, 1])
+    build_report([first], tmp_path / "report-first", n_boot=20)
+    earlier = str(tmp_path / "report-first" / "runs.csv")
+
+    out = tmp_path / "twice"
+    assert main(["report", str(first), "--earlier", earlier, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Hopper COPOS partial: seed 0 is in" in err[0] and earlier in err[0]
+    assert not out.exists()
+
+    # the same cells with another budget are another setting: one cell must not mix them
+    other = tmp_path / "other"
+    make_run(other, "partial-5", HOPPER, "copos", "partial", 5, np.arange(60.0), budget=9000)
+    out = tmp_path / "mixed"
+    assert main(["report", str(other), "--earlier", earlier, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "the runs of Hopper / COPOS / partial differ in steps" in err
+    assert not out.exists()
+
+    assert main(["report", "--out", str(tmp_path / "none")]) == 2
+    assert "give run folders, or an earlier report's runs.csv with --earlier" in capsys.readouterr().err
+
+
+def test_an_earlier_run_called_preset_must_have_a_presets_setting(tmp_path, capsys):
+    preset = tmp_path / "preset"
+    _preset_run(preset, "p0", "copos", "partial", 0, np.arange(50.0) / 10)
+    build_report([preset], tmp_path / "ok", n_boot=20, summary=tmp_path / "s.csv")
+    earlier = tmp_path / "ok" / "runs.csv"
+    rows = pd.read_csv(earlier)
+    assert json.loads(rows["setting"].iloc[0])["task"] == ROCK
+
+    # an earlier row whose recorded setting is not a preset's cannot be called preset
+    setting = json.loads(rows["setting"].iloc[0])
+    setting["algo_kwargs"] = {**setting["algo_kwargs"], "target_kl": 0.5}
+    rows["setting"] = json.dumps(setting, sort_keys=True)
+    rows.to_csv(tmp_path / "edited.csv", index=False)
+    summary = tmp_path / "s2.csv"
+    code = main(["report", "--earlier", str(tmp_path / "edited.csv"), "--out", str(tmp_path / "x"),
+                 "--summary", str(summary)])  # fmt: skip
+    assert code == 2
+    assert "is not a preset run (algo_kwargs=" in capsys.readouterr().err
+    assert not summary.exists()
+    # named as a variant, it is reported
+    assert main(["report", "--earlier", str(tmp_path / "edited.csv"), "--out", str(tmp_path / "x"),
+                 "--summary", str(summary), "--variant", "kl-0.5"]) == 0  # fmt: skip
+    assert pd.read_csv(summary)["variant"].tolist() == ["kl-0.5"]
+
+
+@pytest.mark.parametrize("columns", [["task", "seed"]])
+def test_a_file_that_is_not_a_runs_csv_is_named(tmp_path, capsys, columns):
+    bad = tmp_path / "notes.csv"
+    pd.DataFrame({c: [1] for c in columns}).to_csv(bad, index=False)
+    assert main(["report", "--earlier", str(bad), "--out", str(tmp_path / "r")]) == 2
+    assert f"{bad} is not a report's runs.csv (lacks algorithm" in capsys.readouterr().err
