@@ -544,7 +544,10 @@ def _task_id(task: str, setting: dict) -> str:
     return ids[0]
 
 
-def _read_runs_csv(path: Path) -> pd.DataFrame:
+def read_runs_csv(path: str | Path) -> pd.DataFrame:
+    """A report's ``runs.csv`` (``finished`` as booleans); a one-line error for a file that
+    cannot be read or is not one."""
+    path = Path(path)
     try:
         frame = pd.read_csv(path, dtype={"setting": str, "code": str, "stack": str, "path": str})
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
@@ -552,6 +555,7 @@ def _read_runs_csv(path: Path) -> pd.DataFrame:
     missing = [c for c in EARLIER_COLUMNS if c not in frame.columns]
     if missing:
         raise ValueError(f"{path} is not a report's runs.csv (lacks {', '.join(missing)})")
+    frame["finished"] = frame["finished"].astype(str).str.lower() == "true"
     return frame
 
 
@@ -575,8 +579,8 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     }
     rows = []
     for table in tables:
-        frame = _read_runs_csv(Path(table))
-        for row in frame[frame["finished"].astype(str).str.lower() == "true"].to_dict("records"):
+        frame = read_runs_csv(table)
+        for row in frame[frame["finished"]].to_dict("records"):
             cell = (row["task"], row["algorithm"], row["observability"])
             key = (*cell, int(row["seed"]))
             if key in taken:

@@ -52,10 +52,6 @@ def plan(configs: list[TrainConfig], out: Path) -> list[SweepRun]:
     return runs
 
 
-# What a runs.csv row must hold to stand for a planned run (runs.csv files written by grl report).
-_FINISHED_COLUMNS = ("task", "algorithm", "observability", "seed", "finished", "budget")
-
-
 def finished_elsewhere(runs: list[SweepRun], tables: list[str | Path]) -> dict[str, str]:
     """``{run name: runs.csv}`` for the planned runs that a report's ``runs.csv`` already holds
     finished: the same task, algorithm, observability (the thesis's naming), seed and budget,
@@ -63,24 +59,15 @@ def finished_elsewhere(runs: list[SweepRun], tables: list[str | Path]) -> dict[s
     may lack it: then the other fields decide). Run folders do not travel between machines; a
     report's runs.csv does, so a sweep on a new machine trains only the seeds still missing.
     """
-    import pandas as pd
-
-    from guided_rl.analysis.runs import run_setting, thesis_labels
+    from guided_rl.analysis.runs import read_runs_csv, run_setting, thesis_labels
 
     done: dict[tuple, tuple[str, str | None]] = {}
     for table in tables:
-        try:
-            frame = pd.read_csv(table, dtype={"setting": str}, keep_default_na=False)
-        except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-            raise ValueError(f"cannot read {table}: {err}") from None
-        missing = [c for c in _FINISHED_COLUMNS if c not in frame.columns]
-        if missing:
-            raise ValueError(f"{table} is not a report's runs.csv (lacks {', '.join(missing)})")
-        finished = frame[frame["finished"].astype(str).str.lower() == "true"]
-        for row in finished.itertuples(index=False):
+        frame = read_runs_csv(table)
+        for row in frame[frame["finished"]].itertuples(index=False):
             key = (row.task, row.algorithm, row.observability, int(row.seed), int(float(row.budget)))
-            setting = getattr(row, "setting", "") or None
-            done.setdefault(key, (str(table), setting))
+            setting = getattr(row, "setting", None)
+            done.setdefault(key, (str(table), setting if isinstance(setting, str) else None))
     found = {}
     for run in runs:
         c = run.config
