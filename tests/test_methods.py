@@ -65,8 +65,10 @@ def test_training_envs_append_the_critics_part_and_test_envs_hide_it(regime):
         np.testing.assert_array_equal(actor, info["partial_obs"])
         if METHODS[regime].critic == "full_history":
             np.testing.assert_array_equal(extra, info["full_obs"])
-        else:  # the full view of this step, exactly what the task gives
-            np.testing.assert_array_equal(extra, np.asarray(raw["full_obs"], np.float32))
+        else:  # the partial history (h), then the full view of this step as the task gives it
+            history, view = extra[:actor_size], extra[actor_size:]
+            np.testing.assert_array_equal(history, info["partial_obs"])
+            np.testing.assert_array_equal(view, np.asarray(raw["full_obs"], np.float32))
         assert extra.any(), "the critic's part must hold the full view"
         np.testing.assert_array_equal(hidden[:actor_size], actor)
         assert not hidden[actor_size:].any(), "a test episode must carry no privileged value"
@@ -110,11 +112,29 @@ def test_the_critic_reads_the_privileged_part_and_the_actor_does_not(algo, regim
     observed[:actor_size] += rng.normal(size=actor_size).astype(np.float32)
     value3, action3 = _value_and_action(model, observed)
     assert not np.allclose(action3, action)
-    if METHODS[regime].critic == "full_history":  # reads the full history only
-        np.testing.assert_array_equal(value3, value)
-    else:  # the unbiased critic reads the partial history too
-        assert not np.allclose(value3, value)
+    # every asymmetric critic reads its own part only (the unbiased one has its own copy of
+    # the partial history there), whatever the actor's samples are
+    np.testing.assert_array_equal(value3, value)
     venv.close()
+
+
+def test_the_unbiased_critic_reads_the_partial_history_even_on_an_actors_full_sample():
+    """V(h, s): on a full sample (a guided actor's, flag 1) the actor's part is the full
+    history, the critic's part still the partial history h and the full view s."""
+    cfg = config("trpo", "asymmetric-unbiased")
+    env = make_env(cfg, "full", training=True)
+    obs, info = env.reset(seed=0)
+    for _ in range(6):
+        actor_size = env.get_wrapper_attr("actor_size")
+        history = env.get_wrapper_attr("history")
+        actor, extra = obs[:actor_size], obs[actor_size:]
+        np.testing.assert_array_equal(actor, info["full_obs"])
+        np.testing.assert_array_equal(extra[:actor_size], info["partial_obs"])
+        np.testing.assert_array_equal(extra[actor_size:], history.split_frames(actor)[1][0])
+        assert actor[0] == 1 and extra[0] == 0  # the newest frame's flags: full, partial
+        obs, _, term, trunc, info = env.step(env.action_space.sample())
+        if term or trunc:
+            break
 
 
 @pytest.mark.parametrize("algo", ["trpo", "copos"])

@@ -118,16 +118,16 @@ def make_env(
 
 def critic_extra(method: Method) -> str | None:
     """What :class:`CriticObservation` appends for ``method`` (``None``: nothing)."""
-    return {"actor": None, "full_history": "full_history", "history_and_state": "full_view"}[
+    return {"actor": None, "full_history": "full_history", "history_and_state": "history_and_view"}[
         method.critic
     ]
 
 
 def critic_slices(method: Method, obs_size: int, actor_size: int):
-    """``(actor_input, critic_input)`` of an asymmetric policy on ``[history | extra]``."""
-    if method.critic == "full_history":
-        return (0, actor_size), (actor_size, obs_size)
-    return (0, actor_size), (0, obs_size)  # the partial history and the full view
+    """``(actor_input, critic_input)`` of an asymmetric policy on ``[history | extra]``: the
+    critic reads the extra part alone (the full history, or the partial history and the full
+    view), never the actor's part, whose samples a guided actor mixes."""
+    return (0, actor_size), (actor_size, obs_size)
 
 
 def make_test_env(config: TrainConfig) -> gym.Env:

@@ -5,7 +5,10 @@ emits ``[actor observation | extra]``, where ``extra`` is what an asymmetric cri
 besides (or instead of) the actor's observation:
 
 - ``"full_history"``: the full rendering of the history (flags 1, every view full);
-- ``"full_view"``: the full view of the current step only (the newest full frame's view).
+- ``"history_and_view"``: the *partial* rendering of the history followed by the full view of
+  the current step (the newest full frame's view): the history-state input ``(h, s)`` of an
+  unbiased asymmetric critic, whatever the actor's samples are (a guided actor's full samples
+  hold the full history in the actor's part, which is not ``h``).
 
 With ``hidden=True`` (test environments) the extra part is zeros: a test episode carries no
 privileged value in any dimension, whatever the policy reads. Which part the actor and the
@@ -25,8 +28,8 @@ from gymnasium import spaces
 
 from guided_rl.wrappers.history import HistoryObservation
 
-Extra = Literal["full_history", "full_view"]
-EXTRAS: tuple[str, ...] = ("full_history", "full_view")
+Extra = Literal["full_history", "history_and_view"]
+EXTRAS: tuple[str, ...] = ("full_history", "history_and_view")
 
 
 class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -34,7 +37,7 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     Args:
         env: a :class:`HistoryObservation` (directly: the extra is rendered from its state).
-        extra: ``"full_history"`` or ``"full_view"``.
+        extra: ``"full_history"`` or ``"history_and_view"``.
         hidden: write zeros instead of the extra (test time).
 
     Attributes:
@@ -53,7 +56,7 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.hidden = bool(hidden)
         space = env.observation_space
         self.actor_size = int(space.shape[0])
-        low, high = self._render(space.low), self._render(space.high)
+        low, high = self._render(space.low, space.low), self._render(space.high, space.high)
         self.observation_space = spaces.Box(
             low=np.concatenate([space.low, np.minimum(low, 0.0)]),
             high=np.concatenate([space.high, np.maximum(high, 0.0)]),
@@ -62,23 +65,29 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.extra_size = int(low.shape[0])
 
     # ------------------------------------------------------------------ rendering
-    def _render(self, full_history: np.ndarray) -> np.ndarray:
-        """The extra part for a full history (flat), before hiding."""
+    def _render(self, full_history: np.ndarray, partial_history: np.ndarray) -> np.ndarray:
+        """The extra part for the two renderings of a history (flat), before hiding."""
         full_history = np.asarray(full_history, np.float32)
         if self.extra == "full_history":
             return full_history
-        return self.history.split_frames(full_history)[1][0].astype(np.float32)
+        view = self.history.split_frames(full_history)[1][0].astype(np.float32)
+        return np.concatenate([np.asarray(partial_history, np.float32), view])
 
     def _extra(self) -> np.ndarray:
         if self.hidden:  # test envs: nothing to render
             return np.zeros(self.extra_size, np.float32)
-        return self._render(self.history._histories["full"].ravel())
+        histories = self.history._histories
+        return self._render(histories["full"].ravel(), histories["partial"].ravel())
 
-    def _with_extra(self, obs: np.ndarray, full_history: np.ndarray | None = None) -> np.ndarray:
-        if full_history is None or self.hidden:
+    def _with_extra(
+        self, obs: np.ndarray, histories: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> np.ndarray:
+        """``[obs | extra]``; ``histories`` = (full, partial) renderings of another step than
+        the current one (a recorded transition's), else the current step's."""
+        if histories is None or self.hidden:
             extra = self._extra()
         else:
-            extra = self._render(full_history)
+            extra = self._render(*histories)
         return np.concatenate([np.asarray(obs, np.float32), extra])
 
     # ------------------------------------------------------------------ gym API
@@ -91,7 +100,8 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         transition = info.get("grl_transition")
         if transition is not None:
             # What a guided replay buffer stores must have the critic's part too.
-            before, after = transition["obs_full"], transition["next_full"]
+            before = (transition["obs_full"], transition["obs_partial"])
+            after = (transition["next_full"], transition["next_partial"])
             for key in ("obs_full", "obs_partial"):
                 transition[key] = self._with_extra(transition[key], before)
             for key in ("next_full", "next_partial"):
