@@ -72,6 +72,20 @@ def test_trpo_filter_updates_once_per_iteration_before_the_step():
     assert model.policy.features_extractor is model.policy.pi_features_extractor  # critic too
 
 
+def test_an_unshared_critic_filter_follows_the_same_statistics():
+    """With share_features_extractor=False the critic has its own filter: it must be updated
+    like the actor's, not stay at its initial statistics."""
+    model = BaselinesTRPO(
+        "MlpPolicy", LinearReward(), n_steps=200, seed=0,
+        policy_kwargs=dict(share_features_extractor=False),
+    )  # fmt: skip
+    model.learn(600)
+    actor, critic = model.policy.pi_features_extractor, model.policy.vf_features_extractor
+    assert actor is not critic and isinstance(critic, RunningObsFilter)
+    assert float(critic.obs_count) == float(actor.obs_count) == pytest.approx(1e-2 + 3 * 200)
+    np.testing.assert_array_equal(critic.mean.numpy(), actor.mean.numpy())
+
+
 def _applied_kl(model, init: list[th.Tensor]) -> float:
     """KL(π_init‖π_now), summed over action dims, averaged over the last batch (current filter)."""
     obs = th.as_tensor(model.rollout_buffer.observations).reshape(-1, 4)

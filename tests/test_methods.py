@@ -118,6 +118,16 @@ def test_the_critic_reads_the_privileged_part_and_the_actor_does_not(algo, regim
     venv.close()
 
 
+def test_an_asymmetric_policy_takes_a_list_net_arch_as_separate_layers_of_one_size():
+    kwargs = {**SMALL["trpo"], "policy_kwargs": {"net_arch": [16, 16]}}
+    venv, model, *_ = build(dataclasses.replace(config("trpo", "asymmetric"), algo_kwargs=kwargs))
+    extractor = model.policy.mlp_extractor
+    assert extractor.latent_dim_pi == extractor.latent_dim_vf == 16
+    actor = {id(p) for p in extractor.policy_net.parameters()}
+    assert not actor & {id(p) for p in extractor.value_net.parameters()}  # nothing shared
+    venv.close()
+
+
 def test_the_unbiased_critic_reads_the_partial_history_even_on_an_actors_full_sample():
     """V(h, s): on a full sample (a guided actor's, flag 1) the actor's part is the full
     history, the critic's part still the partial history h and the full view s."""

@@ -82,11 +82,8 @@ class AsymmetricActorCriticPolicy(ActorCriticPolicy):
     def _build_mlp_extractor(self) -> None:
         actor = check_slice("actor_input", self.actor_input, self.features_dim)
         critic = check_slice("critic_input", self.critic_input, self.features_dim)
-        if isinstance(self.net_arch, list) and self.net_arch:
-            raise ValueError(
-                "an asymmetric policy cannot share layers between actor and critic: give "
-                "net_arch as dict(pi=[...], vf=[...])"
-            )
+        # A list net_arch gives actor and critic separate layers of the same sizes (SB3 2.x
+        # shares none), so each MLP below reads its own part either way.
         options = dict(net_arch=self.net_arch, activation_fn=self.activation_fn, device=self.device)
         pi = MlpExtractor(actor[1] - actor[0], **options)
         vf = MlpExtractor(critic[1] - critic[0], **options)

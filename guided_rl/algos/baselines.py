@@ -104,11 +104,19 @@ def _with_filter(policy_kwargs: dict[str, Any] | None, **filter_kwargs: Any) -> 
 
 
 def _update_filter(policy: Any, raw_obs: th.Tensor) -> None:
-    extractor = policy.features_extractor
-    if isinstance(extractor, RunningObsFilter):
-        from stable_baselines3.common.preprocessing import preprocess_obs
+    """Update the policy's running observation filter(s): the shared one, or with
+    ``share_features_extractor=False`` the critic's own one too (each object once)."""
+    from stable_baselines3.common.preprocessing import preprocess_obs
 
-        extractor.update(preprocess_obs(raw_obs, policy.observation_space))
+    extractors = {
+        id(e): e
+        for e in (policy.features_extractor, getattr(policy, "vf_features_extractor", None))
+        if isinstance(e, RunningObsFilter)
+    }
+    if extractors:
+        obs = preprocess_obs(raw_obs, policy.observation_space)
+        for extractor in extractors.values():
+            extractor.update(obs)
 
 
 def _torch_distribution(policy: Any, obs: th.Tensor) -> th.distributions.Distribution:
