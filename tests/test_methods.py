@@ -439,6 +439,19 @@ def test_a_report_flags_training_episodes_a_teacher_played(tmp_path, teacher, be
     text = build_report([out], tmp_path / "report", n_boot=20).read_text()
     warning = "⚠ TRPO-distill partial: the last 40 training episodes of 1 of 1 seeds used the full"
     assert (warning in text) == flagged
+    # and so does a report that knows the run only from that report's runs.csv
+    again = build_report([], tmp_path / "again", n_boot=20, earlier=[tmp_path / "report" / "runs.csv"])
+    assert (warning in again.read_text()) == flagged
+
+
+def test_distill_has_no_recurrent_student(tmp_path, teacher, capsys):
+    out = tmp_path / "student"
+    argv = ["train", "--task", ROCK, "--algo", "recurrentppo", "--regime", "distill",
+            "--teacher", str(teacher), "--steps", "512", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the distill regime has no recurrentppo student" in err[0]
+    assert not out.exists()
 
 
 def test_distill_checks_its_teacher_before_anything_is_written(tmp_path, teacher, capsys):

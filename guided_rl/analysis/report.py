@@ -474,6 +474,8 @@ RUN_COLUMNS = (
     "budget",
     "episodes",
     "last40",
+    "last40_full_share",
+    "teacher_steps",
     "eval_step",
     "eval_deterministic",
     "eval_stochastic",

@@ -535,6 +535,14 @@ def _algo_and_regime(algorithm: str, observability: str) -> tuple[str, str]:
     raise ValueError(f"no algorithm and method of grl is called {algorithm} ({observability})")
 
 
+def _number(value: object) -> float:
+    """A runs.csv entry as a float (NaN where the file has no such column or value)."""
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return float("nan")
+
+
 def _task_id(task: str, setting: dict) -> str:
     if setting.get("task"):
         return str(setting["task"])
@@ -605,7 +613,10 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                     "regime": regime,
                     "seed": int(row["seed"]),
                     "budget": float(row["budget"]),
-                    "teacher_steps": float(setting.get("teacher_steps") or 0),
+                    # a given teacher's steps (newer files), else the planned own teacher's
+                    "teacher_steps": _number(row.get("teacher_steps"))
+                    if np.isfinite(_number(row.get("teacher_steps")))
+                    else float(setting.get("teacher_steps") or 0),
                     "task": row["task"],
                     "algorithm": row["algorithm"],
                     "observability": row["observability"],
@@ -614,7 +625,7 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                     "steps": float(row["steps"]),
                     "episodes": int(row["episodes"]),
                     "last40": float(row["last40"]),
-                    "last40_full_share": float("nan"),
+                    "last40_full_share": _number(row.get("last40_full_share")),
                     "setting": text,
                     "env_kwargs": json.dumps(setting.get("env_kwargs") or {}, sort_keys=True),
                     "code": row.get("code") if isinstance(row.get("code"), str) else "",

@@ -131,6 +131,14 @@ class TrainConfig:
             )
         if self.teacher is not None and self.teacher_steps is not None:
             raise ValueError("give --teacher RUN or --teacher-steps N, not both")
+        if method.teacher and self.algo in ALGORITHMS and ALGORITHMS[self.algo].policy != "MlpPolicy":
+            # The student (guided_rl/algos/distill.py) is a feed-forward policy, and a
+            # recurrent teacher would need its memory carried through the student's rollouts.
+            feedforward = ", ".join(a for a, s in ALGORITHMS.items() if s.policy == "MlpPolicy")
+            raise ValueError(
+                f"the {self.regime} regime has no {self.algo} student or teacher (a recurrent "
+                f"policy); use one of {feedforward}"
+            )
         for name in ("teacher", "teacher_steps"):
             if getattr(self, name) is not None and not method.teacher:
                 flag = name.replace("_", "-")
