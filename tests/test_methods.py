@@ -384,6 +384,23 @@ def test_dagger_mixes_teacher_and_student_actions_and_labels_every_state_with_th
     venv.close()
 
 
+def test_the_student_reads_its_inputs_through_a_running_filter(teacher):
+    """Like the teachers grl trains, the student normalises its inputs: a filter updated
+    once per iteration from that iteration's rollout, saved with the model."""
+    from guided_rl.algos.baselines import RunningObsFilter
+
+    venv, model, *_ = build(distill_config(teacher))
+    model._teacher_model = ConstantTeacher(venv.get_attr("history")[0].frame_size)
+    model.learn(64 * 2 * 2)
+    filt = model.policy.features_extractor
+    assert isinstance(filt, RunningObsFilter) and filt.clip == 5.0
+    assert float(filt.obs_count) == pytest.approx(1e-2 + 2 * 64 * 2)
+    rollout = model.rollout_buffer.observations.reshape(-1, filt.mean.numel())
+    assert filt.mean.numpy()[0] == pytest.approx(0.0)  # flag 0 in every student's sample
+    assert np.isfinite(filt.mean.numpy()).all() and rollout.shape[0] == 128
+    venv.close()
+
+
 def test_the_student_fits_the_teachers_labels(teacher):
     venv, model, *_ = build(distill_config(teacher))
     model._teacher_model = ConstantTeacher(venv.get_attr("history")[0].frame_size)

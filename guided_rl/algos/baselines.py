@@ -96,14 +96,16 @@ class RunningObsFilter(BaseFeaturesExtractor):
         return th.clamp(z, -self.clip, self.clip).to(observations.dtype)
 
 
-def _with_filter(policy_kwargs: dict[str, Any] | None, **filter_kwargs: Any) -> dict[str, Any]:
+def with_obs_filter(policy_kwargs: dict[str, Any] | None, **filter_kwargs: Any) -> dict[str, Any]:
+    """``policy_kwargs`` with a :class:`RunningObsFilter` (``filter_kwargs``) as the features
+    extractor, unless they name one of their own."""
     kwargs = dict(policy_kwargs or {})
     kwargs.setdefault("features_extractor_class", RunningObsFilter)
     kwargs.setdefault("features_extractor_kwargs", filter_kwargs)
     return kwargs
 
 
-def _update_filter(policy: Any, raw_obs: th.Tensor) -> None:
+def update_obs_filters(policy: Any, raw_obs: th.Tensor) -> None:
     """Update the policy's running observation filter(s): the shared one, or with
     ``share_features_extractor=False`` the critic's own one too (each object once)."""
     from stable_baselines3.common.preprocessing import preprocess_obs
@@ -171,7 +173,7 @@ class BaselinesTRPO(TRPO):
         **kwargs: Any,
     ):
         if obs_clip is not None:
-            kwargs["policy_kwargs"] = _with_filter(
+            kwargs["policy_kwargs"] = with_obs_filter(
                 kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-2, count0=1e-2
             )
         if fisher_subsample < 1:
@@ -190,7 +192,7 @@ class BaselinesTRPO(TRPO):
         self._update_learning_rate(policy.optimizer)
         data = next(iter(self.rollout_buffer.get(batch_size=None)))
         # Once per iteration, before π_old is recorded: old and new policy see the same filter.
-        _update_filter(policy, data.observations)
+        update_obs_filters(policy, data.observations)
         obs = data.observations
         actions = data.actions
         if isinstance(self.action_space, spaces.Discrete):
@@ -347,7 +349,7 @@ class BaselinesPPO(PPO):
             kwargs["learning_rate"] = LinearSchedule(kwargs.get("learning_rate", 3e-4), 0.0, 1.0)
         self.learning_rate_schedule = learning_rate_schedule
         if obs_clip is not None:
-            kwargs["policy_kwargs"] = _with_filter(
+            kwargs["policy_kwargs"] = with_obs_filter(
                 kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-8, count0=1e-4
             )
         self.obs_clip = obs_clip
@@ -412,7 +414,7 @@ class BaselinesPPO(PPO):
             self._n_updates += 1
             if stop:
                 break
-        _update_filter(policy, th.as_tensor(self.rollout_buffer.observations).reshape(
+        update_obs_filters(policy, th.as_tensor(self.rollout_buffer.observations).reshape(
             self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs, -1
         ))
         rec = self.logger.record

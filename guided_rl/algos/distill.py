@@ -27,6 +27,7 @@ from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.utils import obs_as_tensor
 
 from guided_rl.algos.asymmetric import AsymmetricActorCriticPolicy
+from guided_rl.algos.baselines import update_obs_filters, with_obs_filter
 
 
 class DemonstrationSet:
@@ -71,6 +72,12 @@ class DAgger(OnPolicyAlgorithm):
             second iteration on, 1 the teacher's only (behaviour cloning).
         dataset_size: the newest pairs kept.
         gamma: discount (unused by the fit; kept for SB3's bookkeeping).
+
+    The student reads its inputs through a running mean/std filter (trpo_mpi's: clip ±5),
+    updated once per iteration from that iteration's rollout, before the fit: the teachers
+    grl trains (COPOS, TRPO and PPO in the baselines style) normalise theirs, and a fit on raw
+    Hopper or LunarLander observations would compare the methods with another network.
+    ``policy_kwargs`` with a ``features_extractor_class`` of its own replaces it.
     """
 
     policy_aliases = {"MlpPolicy": AsymmetricActorCriticPolicy}  # noqa: RUF012
@@ -108,7 +115,7 @@ class DAgger(OnPolicyAlgorithm):
             max_grad_norm=10.0,
             use_sde=False,
             sde_sample_freq=-1,
-            policy_kwargs=policy_kwargs,
+            policy_kwargs=with_obs_filter(policy_kwargs, clip=5.0, var_floor=1e-2, count0=1e-2),
             seed=seed,
             device=device,
             verbose=verbose,
@@ -231,6 +238,12 @@ class DAgger(OnPolicyAlgorithm):
         """Fit the student to the aggregated dataset by maximum likelihood."""
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
+        # This iteration's observations move the input filter first (as TRPO's does), so
+        # the fit and the next rollout see the same statistics.
+        update_obs_filters(
+            self.policy,
+            th.as_tensor(self.rollout_buffer.observations).reshape(-1, *self.observation_space.shape),
+        )
         data = self.replay_buffer
         n = len(data)
         if n == 0:
