@@ -228,3 +228,34 @@ def test_folder_from_another_config_is_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "different config" in err and "seed" in err
     assert (out / "episodes.csv").read_bytes() == before
+
+
+def test_a_student_does_not_resume_with_a_teacher_that_changed(tmp_path):
+    """The teacher labels every step of a student: a teacher folder that holds another policy
+    when the student resumes (here one trained for more steps) is refused, naming both."""
+    import shutil
+    import signal
+    import time
+
+    teach = ["--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "full",
+             "--set", "n_steps=250"]  # fmt: skip
+    teacher, other = tmp_path / "teacher", tmp_path / "other"
+    subprocess.run(grl([*teach, "--steps", "1000"], teacher), check=True)
+    subprocess.run(grl([*teach, "--steps", "1250"], other), check=True)
+    student = tmp_path / "student"
+    argv = [*teach[:4], "--regime", "distill", "--teacher", str(teacher), "--steps", "20000",
+            "--set", "n_steps=250", "--checkpoint-interval", "500"]  # fmt: skip
+    proc = subprocess.Popen(grl(argv, student))
+    deadline = time.time() + 120
+    while not (student / CHECKPOINT_NAME).exists():
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    shutil.rmtree(teacher)
+    shutil.copytree(other, teacher)  # the same folder now holds another teacher
+    rerun = subprocess.run(grl(argv, student), capture_output=True, text=True)
+    assert rerun.returncode == 2
+    assert "has changed since the run started (1000 steps then, 1250 now)" in rerun.stderr
+    errors = [line for line in rerun.stderr.splitlines() if "error" in line]
+    assert len(errors) == 1 and errors[0].startswith("grl train: error: the teacher of")

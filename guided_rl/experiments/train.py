@@ -223,6 +223,23 @@ def teacher_steps(config: TrainConfig) -> int | None:
     return int(load(config.teacher).step)
 
 
+def _check_same_teacher(out: Path, taught: int | None) -> None:
+    """A resumed student must be taught by the teacher it started with: a teacher folder that
+    has trained on since (a newer checkpoint, a finished model) would label the rest of the
+    run with another policy. Its step count, recorded at the first start, must not change."""
+    if taught is None:
+        return
+    recorded = (json.loads((out / "config.json").read_text()).get("_meta") or {}).get(
+        "teacher_steps"
+    )
+    if recorded is not None and int(recorded) != int(taught):
+        raise ValueError(
+            f"the teacher of {out} has changed since the run started ({recorded} steps then, "
+            f"{taught} now): resume it with the teacher it started with, or train it afresh "
+            "in a new folder"
+        )
+
+
 def check_runnable(config: TrainConfig) -> None:
     """Raise ``ValueError`` for what would stop ``config`` as soon as it starts: a task option
     or hyperparameter that does not exist, SAC on discrete actions, TensorBoard asked for but
@@ -544,7 +561,12 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
         {"logger": logger, "evaluation": evaluation},
     )
     if checkpoint is not None:
+        _check_same_teacher(out, taught)
         model = _resume(model, venv, checkpoint, out, logger, evaluation, checkpointer)
+        if get_method(config.regime).teacher:
+            # the teacher's folder as this start names it (the saved path may be relative to
+            # the directory the run was first started from)
+            model.teacher = str(student.teacher)
     # The algorithm's own metrics (train/kl, train/eta, ...): one CSV per start of the process,
     # so a resumed run keeps the log of the part before the kill.
     model.set_logger(run_sb3_logger(out, model.num_timesteps, config.tensorboard))
