@@ -105,3 +105,24 @@ def test_a_file_that_is_not_a_runs_csv_is_named(tmp_path, capsys, columns):
     pd.DataFrame({c: [1] for c in columns}).to_csv(bad, index=False)
     assert main(["report", "--earlier", str(bad), "--out", str(tmp_path / "r")]) == 2
     assert f"{bad} is not a report's runs.csv (lacks algorithm" in capsys.readouterr().err
+
+
+def test_the_aggregate_flags_a_comparison_with_another_budget_or_the_full_state(tmp_path):
+    """P(method > partial) says when the method's runs had more steps (a teacher's on top)
+    or when their scored episodes used the full state."""
+    for seed in (0, 1):
+        make_run(tmp_path, f"partial-{seed}", HOPPER, "copos", "partial", seed,
+                 np.arange(60.0), budget=6000)  # fmt: skip
+        student = make_run(tmp_path, f"distill-{seed}", HOPPER, "copos", "distill", seed,
+                           np.arange(60.0) + 1, budget=6000)  # fmt: skip
+        config = json.loads((student / "config.json").read_text())
+        config["_meta"]["teacher_steps"] = 3000  # a given teacher's steps count in the budget
+        (student / "config.json").write_text(json.dumps(config))
+        episodes = pd.read_csv(student / "episodes.csv")
+        episodes["full_share"] = 0.0 if seed == 0 else 0.25  # seed 1: a teacher still played
+        episodes.to_csv(student / "episodes.csv", index=False)
+    text = build_report([tmp_path], tmp_path / "report", n_boot=20).read_text()
+    section = text[text.index("### Probability of improvement over partial"):]
+    assert "P(distill > partial)" in section
+    assert "⚠ Hopper COPOS-distill: budget 9000 against partial's 6000" in section
+    assert "⚠ Hopper COPOS-distill: the last 40 training episodes of 1 of 2 seeds used the full" in section

@@ -407,7 +407,7 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
     return lines
 
 
-def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
+def _aggregate_section(aggregate: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
     lines = [
         "## Aggregate across tasks",
         "",
@@ -461,7 +461,40 @@ def _aggregate_section(aggregate: pd.DataFrame) -> list[str]:
                 f"{r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | {r.n_runs} |"
             )
         lines.append("")
+        lines += _comparison_caveats(runs)
     return lines
+
+
+def _comparison_caveats(runs: pd.DataFrame) -> list[str]:
+    """What a P(method > partial) above does not control for: a method's runs with another
+    budget than its partial runs (a student given a teacher's steps on top), or whose last-40
+    episodes used the full state (a teacher's actions, full samples still drawn)."""
+    lines = []
+    finished = runs[runs["finished"].astype(bool)]
+    for (task, _algo), group in finished.groupby(["task", "algo"], sort=True):
+        partial = group[group["regime"] == BASELINE_METHOD]
+        if partial.empty:
+            continue
+        for _regime, method in group[~group["regime"].isin(("full", BASELINE_METHOD))].groupby(
+            "regime", sort=True
+        ):
+            name = method["algorithm"].iloc[0]
+            theirs, ours = sorted(set(partial["budget"])), sorted(set(method["budget"]))
+            if ours != theirs:
+                lines.append(
+                    f"⚠ {task} {name}: budget {', '.join(f'{b:.0f}' for b in ours)} against "
+                    f"partial's {', '.join(f'{b:.0f}' for b in theirs)}: its P(> partial) "
+                    "compares unequal budgets."
+                )
+            shares = method["last40_full_share"].to_numpy(float)
+            used = int(np.sum(np.nan_to_num(shares) > 0))
+            if used:
+                lines.append(
+                    f"⚠ {task} {name}: the last {LAST_N} training episodes of {used} of "
+                    f"{len(method)} seeds used the full state (full samples or a teacher's "
+                    "actions): its P(> partial) is not the partial-view policy's alone."
+                )
+    return [*lines, ""] if lines else []
 
 
 RUN_COLUMNS = (
@@ -692,7 +725,7 @@ def build_report(
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out)
-    lines += _aggregate_section(aggregate)
+    lines += _aggregate_section(aggregate, runs)
     lines += _runs_section(runs, listed)
     if runset.excluded:
         lines += ["", "## Excluded runs", "", "Left out of every table, figure and statistic:", ""]
