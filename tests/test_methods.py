@@ -610,3 +610,25 @@ def test_a_sweep_gives_each_student_seed_its_own_teacher(tmp_path, capsys):
     ]  # fmt: skip
     assert main(argv) == 2  # seed 2 has no teacher
     assert "seed2" in capsys.readouterr().err
+
+
+def test_a_demonstration_set_pickles_its_filled_rows_only_and_comes_back_whole():
+    import pickle
+
+    from guided_rl.algos.distill import DemonstrationSet
+
+    data = DemonstrationSet(10_000, 130, (3,), discrete=False)
+    data.add(np.ones((5, 130), np.float32), np.full((5, 3), 2.0, np.float32))
+    blob = pickle.dumps(data)
+    assert len(blob) < 20_000  # not the 10,000 x 130 floats of the whole set
+    back = pickle.loads(blob)
+    assert back.observations.shape == (10_000, 130) and len(back) == 5
+    np.testing.assert_array_equal(back.observations, data.observations)
+    np.testing.assert_array_equal(back.actions, data.actions)
+    back.add(np.zeros((2, 130), np.float32), np.zeros((2, 3), np.float32))
+    assert len(back) == 7
+    full = DemonstrationSet(4, 2, (), discrete=True)
+    full.add(np.arange(12, dtype=np.float32).reshape(6, 2), np.arange(6))
+    again = pickle.loads(pickle.dumps(full))  # a full set, wrapped around: all of it
+    np.testing.assert_array_equal(again.observations, full.observations)
+    assert again.pos == full.pos == 2 and len(again) == 4

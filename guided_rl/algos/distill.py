@@ -33,8 +33,26 @@ from guided_rl.algos.baselines import update_obs_filters, with_obs_filter
 class DemonstrationSet:
     """The aggregated dataset: the newest ``size`` (student observation, teacher action) pairs.
 
-    Plain arrays, so a checkpoint pickles it as it pickles a replay buffer.
+    Plain arrays, so a checkpoint pickles it as it pickles a replay buffer; only the rows
+    filled so far are pickled (a fresh set is mostly empty: 200,000 rows of a Hopper history
+    are about 100 MB), and unpickling allocates the rest again as zeros.
     """
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        if not self.full:
+            n = self.pos
+            state["observations"], state["actions"] = self.observations[:n], self.actions[:n]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if not self.full:
+            for name in ("observations", "actions"):
+                filled = getattr(self, name)
+                whole = np.zeros((self.size, *filled.shape[1:]), filled.dtype)
+                whole[: len(filled)] = filled
+                setattr(self, name, whole)
 
     def __init__(self, size: int, obs_dim: int, action_shape: tuple[int, ...], discrete: bool):
         self.size = int(size)
