@@ -474,6 +474,19 @@ def _setting_differences(encoded: list[str]) -> str:
     return "; ".join(parts)
 
 
+def _check_one_setting_per_cell(frame: pd.DataFrame) -> None:
+    """One table cell must not average different settings (faithful and safe COPOS, two
+    budgets, two RockSample layouts, ...); an empty setting (a row of an older runs.csv that
+    records none) is unknown, not different."""
+    for key, group in frame.groupby(["task", "algorithm", "observability"]):
+        settings = sorted(set(group["setting"]) - {""})
+        if len(settings) > 1:
+            raise ValueError(
+                f"the runs of {' / '.join(key)} differ in {_setting_differences(settings)}: "
+                "report them separately"
+            )
+
+
 def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -> RunSet:
     """Find every run folder under ``paths`` (see :func:`find_runs`) and load it.
 
@@ -498,15 +511,7 @@ def load_runs(paths: list[str | Path] | str | Path, skip_broken: bool = False) -
     if not rows:
         raise ValueError("no run could be read: " + "; ".join(reason for _, reason in excluded))
     frame = pd.DataFrame(rows)
-    # One table cell must not average different settings (faithful and safe COPOS, two
-    # budgets, two RockSample layouts, ...).
-    for key, group in frame.groupby(["task", "algorithm", "observability"]):
-        settings = sorted(set(group["setting"]))
-        if len(settings) > 1:
-            raise ValueError(
-                f"the runs of {' / '.join(key)} differ in {_setting_differences(settings)}: "
-                "report them separately"
-            )
+    _check_one_setting_per_cell(frame)
     return RunSet(
         runs=frame,
         episodes=pd.concat(episodes, ignore_index=True),
@@ -541,6 +546,12 @@ def _number(value: object) -> float:
         return float(value)  # type: ignore[arg-type]
     except (TypeError, ValueError):
         return float("nan")
+
+
+def _teacher_steps(row: dict, setting: dict) -> float:
+    """A given teacher's steps (newer runs.csv files), else the planned own teacher's."""
+    given = _number(row.get("teacher_steps"))
+    return given if np.isfinite(given) else float(setting.get("teacher_steps") or 0)
 
 
 def _task_id(task: str, setting: dict) -> str:
@@ -614,9 +625,7 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                     "seed": int(row["seed"]),
                     "budget": float(row["budget"]),
                     # a given teacher's steps (newer files), else the planned own teacher's
-                    "teacher_steps": _number(row.get("teacher_steps"))
-                    if np.isfinite(_number(row.get("teacher_steps")))
-                    else float(setting.get("teacher_steps") or 0),
+                    "teacher_steps": _teacher_steps(row, setting),
                     "task": row["task"],
                     "algorithm": row["algorithm"],
                     "observability": row["observability"],
@@ -638,13 +647,7 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     frame = added if runs.empty else pd.concat([runs, added], ignore_index=True)
     frame["finished"] = frame["finished"].astype(bool)
     frame["earlier"] = frame["earlier"].astype(bool)
-    for key, group in frame.groupby(["task", "algorithm", "observability"]):
-        settings = sorted(set(group["setting"]) - {""})
-        if len(settings) > 1:
-            raise ValueError(
-                f"the runs of {' / '.join(key)} differ in {_setting_differences(settings)}: "
-                "report them separately"
-            )
+    _check_one_setting_per_cell(frame)
     return RunSet(
         runs=frame, episodes=runset.episodes, progress=runset.progress, excluded=runset.excluded
     )
