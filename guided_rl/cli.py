@@ -451,14 +451,18 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
 def _summary(args: argparse.Namespace, argv: list[str]) -> int:
     import pandas as pd
 
-    from guided_rl.analysis.summary import merge_summary, parse_variants, summary_rows
+    from guided_rl.analysis.runs import read_runs_csv
+    from guided_rl.analysis.summary import (
+        SUMMARY_INPUT_COLUMNS,
+        merge_summary,
+        parse_variants,
+        summary_rows,
+    )
 
-    frames = []
-    for name in args.runs_csv:
-        try:
-            frames.append(pd.read_csv(name).assign(source=name))
-        except (OSError, pd.errors.ParserError) as err:
-            raise ValueError(f"cannot read {name}: {err}") from None
+    frames = [
+        read_runs_csv(name, required=SUMMARY_INPUT_COLUMNS).assign(source=name)
+        for name in args.runs_csv
+    ]
     merged = merge_summary(args.out, summary_rows(pd.concat(frames), parse_variants(args.variant)))
     print(f"grl summary: {args.out} has {len(merged)} cells")
     return 0

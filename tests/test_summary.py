@@ -124,9 +124,15 @@ def test_summary_combines_the_seeds_of_several_reports_and_refuses_a_seed_twice(
     before = out.read_text()
     assert main(["summary", first, again, "--variant", "preset", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "Hopper full PPO: seed 3 appears in more than one runs.csv" in err[0]
+    assert len(err) == 1 and "Hopper PPO full: seed 3 is in" in err[0]
     assert "first.csv" in err[0] and "again.csv" in err[0]
     assert out.read_text() == before  # nothing written
+
+    (tmp_path / "not-runs.csv").write_text("task,seed\nHopper,0\n")
+    assert main(["summary", str(tmp_path / "not-runs.csv"), "--variant", "x", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a report's runs.csv (lacks algorithm" in err[0]
+    assert out.read_text() == before
 
 
 def _summary_file(tmp_path, rows):

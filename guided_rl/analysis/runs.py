@@ -563,15 +563,35 @@ def _task_id(task: str, setting: dict) -> str:
     return ids[0]
 
 
-def read_runs_csv(path: str | Path) -> pd.DataFrame:
+def refuse_a_seed_in_two_sources(rows: pd.DataFrame) -> None:
+    """One seed of a cell counts once: refuse (naming both) a seed that two sources hold.
+
+    ``rows`` has ``task, algorithm, observability, seed`` and ``source``, which file (or which
+    report's set of run folders) a row comes from; an optional ``where`` is what the error names
+    for a row (the source by default). A seed repeated *within* one source is that source's
+    business: a report warns of it in its run table."""
+    if rows.empty:
+        return
+    rows = rows if "where" in rows else rows.assign(where=rows["source"])
+    for (task, algorithm, observability, seed), group in rows.groupby(
+        ["task", "algorithm", "observability", "seed"], sort=True
+    ):
+        if group["source"].nunique() > 1:
+            first, second = group.drop_duplicates("source")["where"].astype(str).tolist()[:2]
+            raise ValueError(
+                f"{task} {algorithm} {observability}: seed {seed} is in {first} and in {second}"
+            )
+
+
+def read_runs_csv(path: str | Path, required: tuple[str, ...] = EARLIER_COLUMNS) -> pd.DataFrame:
     """A report's ``runs.csv`` (``finished`` as booleans); a one-line error for a file that
-    cannot be read or is not one."""
+    cannot be read or lacks a ``required`` column."""
     path = Path(path)
     try:
         frame = pd.read_csv(path, dtype={"setting": str, "code": str, "stack": str, "path": str})
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
         raise ValueError(f"cannot read {path}: {err}") from None
-    missing = [c for c in EARLIER_COLUMNS if c not in frame.columns]
+    missing = [c for c in required if c not in frame.columns]
     if missing:
         raise ValueError(f"{path} is not a report's runs.csv (lacks {', '.join(missing)})")
     frame["finished"] = frame["finished"].astype(str).str.lower() == "true"
@@ -589,24 +609,18 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     two sources hold in one cell is refused, naming both.
     """
     runs = runset.runs
-    taken = {
-        (r.task, r.algorithm, r.observability, int(r.seed)): str(r.path) for r in runs.itertuples()
-    }
     cell_settings = {
         key: group["setting"].iloc[0]
         for key, group in runs.groupby(["task", "algorithm", "observability"])
     }
     rows = []
+    held = [runs.assign(source="", where=runs["path"].astype(str))] if len(runs) else []
     for table in tables:
         frame = read_runs_csv(table)
-        for row in frame[frame["finished"]].to_dict("records"):
+        finished = frame[frame["finished"]]
+        held.append(finished.assign(source=str(table), where=str(table)))
+        for row in finished.to_dict("records"):
             cell = (row["task"], row["algorithm"], row["observability"])
-            key = (*cell, int(row["seed"]))
-            if key in taken:
-                raise ValueError(
-                    f"{' '.join(cell)}: seed {key[3]} is in {taken[key]} and in {table}"
-                )
-            taken[key] = str(table)
             text = row.get("setting")
             text = text if isinstance(text, str) and text else cell_settings.get(cell, "")
             setting = json.loads(text) if text else {}
@@ -641,6 +655,8 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                     "stack": row.get("stack") if isinstance(row.get("stack"), str) else "",
                 }
             )
+    cell_and_seed = ["task", "algorithm", "observability", "seed", "source", "where"]
+    refuse_a_seed_in_two_sources(pd.concat([h[cell_and_seed] for h in held], ignore_index=True))
     if not rows:
         return runset
     added = pd.DataFrame(rows)

@@ -12,8 +12,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from guided_rl.analysis.runs import load_thesis_results
+from guided_rl.analysis.runs import load_thesis_results, refuse_a_seed_in_two_sources
 from guided_rl.analysis.stats import mean_se, thesis_comparison
+
+# what summary_rows reads of a run table (a report's runs.csv holds more)
+SUMMARY_INPUT_COLUMNS = ("task", "algorithm", "observability", "seed", "finished", "steps", "last40")
 
 SUMMARY_COLUMNS = [
     "task",
@@ -93,6 +96,8 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
     for name in variants.values():
         check_variant_name(name)
     finished = runs[runs["finished"].astype(bool)]
+    if "source" in finished:  # a cell combined from several runs.csv
+        refuse_a_seed_in_two_sources(finished)
     thesis = load_thesis_results()
     ref = {(r.task, r.observability, r.algorithm): r for r in thesis.itertuples()}
     rows = []
@@ -100,7 +105,6 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
         ["task", "observability", "algorithm"], sort=True
     ):
         group = group.sort_values("seed")
-        _refuse_repeated_seeds(group, f"{task} {observability} {algorithm}")
         values = group["last40"].to_numpy(float)
         mean, se, n = mean_se(values)
         theirs = ref.get((task, observability, algorithm))
@@ -123,21 +127,6 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
             }
         )
     return pd.DataFrame(rows, columns=SUMMARY_COLUMNS)
-
-
-def _refuse_repeated_seeds(group: pd.DataFrame, cell: str) -> None:
-    """One seed counts once across reports: a cell combined from several ``runs.csv`` (the
-    seeds of one session and those added in a later one, ``source`` naming each file) must not
-    hold a seed that two of them have. Within one report a repeated seed is that report's
-    business (it warns of it in its run table)."""
-    if "source" not in group:
-        return
-    sources = group.groupby("seed")["source"].nunique()
-    repeated = sources[sources > 1]
-    if len(repeated):
-        seed = repeated.index[0]
-        files = group.loc[group["seed"] == seed, "source"].astype(str).unique()
-        raise ValueError(f"{cell}: seed {seed} appears in more than one runs.csv ({' and '.join(files)})")
 
 
 def read_summary(path: str | Path) -> pd.DataFrame:
