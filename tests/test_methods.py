@@ -453,6 +453,10 @@ def test_a_report_flags_training_episodes_a_teacher_played(tmp_path, teacher, be
     shares = pd.read_csv(out / "episodes.csv")["full_share"]
     assert shares.iloc[0] == 1.0  # beta = beta_decay**0 = 1: iteration 0 is the teacher's
     assert (shares.tail(40) == (1.0 if flagged else 0.0)).all()
+    # progress.csv says the same per iteration: iteration 0 all the teacher's, then beta_decay**i
+    per_iteration = pd.read_csv(out / "progress.csv").groupby("iteration")["full_share"].first()
+    assert per_iteration.iloc[0] == 1.0
+    assert (per_iteration.iloc[1:] == (1.0 if flagged else 0.0)).all()
     text = build_report([out], tmp_path / "report", n_boot=20).read_text()
     warning = "⚠ TRPO-distill partial: the last 40 training episodes of 1 of 1 seeds used the full"
     assert (warning in text) == flagged

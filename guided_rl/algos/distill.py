@@ -219,6 +219,7 @@ class DAgger(OnPolicyAlgorithm):
         beta = self.beta
         discrete = isinstance(self.action_space, spaces.Discrete)
         n_steps = 0
+        taught = 0
         while n_steps < n_rollout_steps:
             with th.no_grad():
                 obs_tensor = obs_as_tensor(self._last_obs, self.device)
@@ -236,6 +237,7 @@ class DAgger(OnPolicyAlgorithm):
             new_obs, rewards, dones, infos = env.step(clipped)
             self.num_timesteps += env.num_envs
             self._count_taught_steps(use_teacher, dones, infos)
+            taught += int(use_teacher.sum())
             callback.update_locals(locals())
             if not callback.on_step():
                 return False
@@ -248,6 +250,9 @@ class DAgger(OnPolicyAlgorithm):
             self._last_obs = new_obs
             self._last_episode_starts = dones
         self.logger.record("distill/beta", beta)
+        # progress.csv's full_share: the share of this rollout's steps that acted on the full
+        # state, the teacher's (the student's own samples carry flag 0 throughout)
+        self.rollout_full_share = taught / (n_steps * env.num_envs)
         callback.update_locals(locals())
         callback.on_rollout_end()
         return True

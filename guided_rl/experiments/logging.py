@@ -203,7 +203,10 @@ class RunLogger(BaseCallback):
         buffer = self.model.rollout_buffer
         obs = buffer.observations.reshape(-1, *buffer.obs_shape)
         iteration = self.num_timesteps // (self.model.n_steps * self.training_env.num_envs) - 1
-        if self.training_env.get_attr("include_flag")[0]:
+        acted = getattr(self.model, "rollout_full_share", None)  # a student: its teacher's
+        if acted is not None:
+            full_share = float(acted)
+        elif self.training_env.get_attr("include_flag")[0]:
             full_share = float((obs[:, 0] == 1.0).mean())  # measured on the samples themselves
         else:
             n_steps = self.model.n_steps
