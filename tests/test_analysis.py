@@ -21,8 +21,10 @@ from guided_rl.analysis.runs import (
 from guided_rl.analysis.stats import (
     bootstrap_ci,
     bootstrap_curve,
+    holm,
     iqm,
     last_n_mean,
+    mann_whitney_p,
     mean_se,
     probability_of_improvement,
     seeds_to_resolve,
@@ -342,6 +344,48 @@ def test_probability_of_improvement():
 
 
 # --------------------------------------------------------------------------- the report
+def test_mann_whitney_and_holm():
+    low, high = [1.0, 2.0, 3.0, 4.0, 5.0], [6.0, 7.0, 8.0, 9.0, 10.0]
+    assert mann_whitney_p(high, low) == pytest.approx(2 / 252)  # every pair one way: exact
+    x, y = [1.0, 4.0, 6.0, 9.0], [2.0, 3.0, 5.0]
+    want = sps.mannwhitneyu(x, y, alternative="two-sided", method="exact").pvalue
+    assert mann_whitney_p(x, y) == pytest.approx(want)
+    tied = [8.57, 8.57, 13.0], [8.57, 8.57, 8.57]  # exit-policy seeds tie
+    want = sps.mannwhitneyu(*tied, alternative="two-sided", method="asymptotic").pvalue
+    assert mann_whitney_p(*tied) == pytest.approx(want) and want < 1
+    assert mann_whitney_p([8.57] * 3, [8.57] * 4) == 1.0  # nothing tells them apart
+    assert np.isnan(mann_whitney_p([], [1.0]))
+    # Holm: sorted 0.01, 0.03, 0.04 -> 3 * 0.01, max(0.03, 2 * 0.03), max(0.06, 0.04)
+    np.testing.assert_allclose(holm([0.01, 0.04, 0.03, np.nan]), [0.03, 0.06, 0.06, np.nan])
+    assert holm([0.5, 0.9])[1] == 1.0  # capped
+
+
+def test_each_method_is_tested_against_partial_task_by_task(tmp_path):
+    """5 asymmetric seeds all above 5 partial seeds: Mann-Whitney p = 2/252, Holm-adjusted over
+    the table's two comparisons, significant; 3 guided seeds cannot be (p >= 0.1)."""
+    partial = [1.0, 2.0, 3.0, 4.0, 5.0]
+    for seed, value in enumerate(partial):
+        make_run(tmp_path, f"p{seed}", ROCK, "trpo", "partial", seed, [value] * 40)
+    for seed, value in enumerate([6.0, 7.0, 8.0, 9.0, 10.0]):
+        make_run(tmp_path, f"a{seed}", ROCK, "trpo", "asymmetric", seed, [value] * 40)
+    for seed, value in enumerate([2.5, 6.0, 7.0]):
+        make_run(tmp_path, f"g{seed}", ROCK, "trpo", "guided", seed, [value] * 40)
+    make_run(tmp_path, "g3", ROCK, "trpo", "guided", 3, [99.0] * 40, finished=False)
+    path = build_report([tmp_path], tmp_path / "report", n_boot=50)
+    table = pd.read_csv(tmp_path / "report" / "against_partial.csv").set_index("method")
+    asym, guided = table.loc["asymmetric"], table.loc["guided"]
+    assert asym["mann_whitney_p"] == pytest.approx(2 / 252)
+    assert asym["holm_p"] == pytest.approx(2 * 2 / 252) and asym["verdict"] == "above"
+    assert asym["p_improvement"] == 1.0 and asym["difference"] == pytest.approx(5.0)
+    assert guided["seeds"] == 3  # the unfinished seed is not tested
+    want = sps.mannwhitneyu([2.5, 6.0, 7.0], partial, alternative="two-sided", method="exact")
+    assert guided["mann_whitney_p"] == pytest.approx(want.pvalue) and guided["verdict"] == "n.s."
+    welch = sps.ttest_ind([6.0, 7.0, 8.0, 9.0, 10.0], partial, equal_var=False).pvalue
+    assert asym["welch_p"] == pytest.approx(welch)
+    text = path.read_text()
+    assert "| RockSample(4,4) | TRPO | asymmetric | 8.00 (5) | 3.00 (5) | 1.00 | 0.00794 |" in text
+
+
 def test_report_files(report):
     out = report.parent
     assert report.name == "report.md"

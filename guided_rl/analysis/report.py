@@ -24,11 +24,15 @@ from guided_rl.analysis.runs import (
 )
 from guided_rl.analysis.stats import (
     N_BOOT,
+    holm,
+    mann_whitney_p,
     mean_se,
     minmax_normalise,
+    probability_of_improvement,
     stratified_iqm,
     stratified_probability_of_improvement,
     thesis_comparison,
+    welch_test,
 )
 from guided_rl.analysis.summary import (
     dash,
@@ -69,6 +73,11 @@ TABLE_COLUMNS = [
     "welch_p",
     "seeds_to_resolve",
 ]
+AGAINST_PARTIAL_COLUMNS = [
+    "task", "algorithm", "method", "seeds", "partial_seeds", "mean", "partial_mean",
+    "difference", "p_improvement", "mann_whitney_p", "holm_p", "welch_p", "verdict",
+]  # fmt: skip
+
 AGGREGATE_COLUMNS = [
     "statistic",
     "algorithm",
@@ -205,12 +214,7 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
         )
     # Every method that trains for a partial test against the partial baseline ("which
     # method, when"): guided>partial first, as in the thesis.
-    contenders = [r for r in REGIMES if r not in ("full", BASELINE_METHOD)]
-    for algo, regime in [(a, r) for a in sorted(runs["algo"].unique()) for r in contenders]:
-        method = runs[(runs["algo"] == algo) & (runs["regime"] == regime)]
-        partial = runs[(runs["algo"] == algo) & (runs["regime"] == BASELINE_METHOD)]
-        if method.empty or partial.empty:
-            continue
+    for algo, regime, method, partial in _contenders(runs):
         estimate, low, high, tasks = stratified_probability_of_improvement(
             _by_task(method), _by_task(partial), n_boot=n_boot, seed=seed
         )
@@ -232,6 +236,89 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
             }
         )
     return pd.DataFrame(rows, columns=AGGREGATE_COLUMNS)
+
+
+def _contenders(runs: pd.DataFrame):
+    """``(algo, method, its runs, the same algorithm's partial runs)`` for every method that
+    trains for a partial test (guided first, as in the thesis) and has partial runs to face."""
+    contenders = [r for r in REGIMES if r not in ("full", BASELINE_METHOD)]
+    for algo in sorted(runs["algo"].unique()):
+        partial = runs[(runs["algo"] == algo) & (runs["regime"] == BASELINE_METHOD)]
+        for regime in contenders:
+            method = runs[(runs["algo"] == algo) & (runs["regime"] == regime)]
+            if not method.empty and not partial.empty:
+                yield algo, regime, method, partial
+
+
+def against_partial_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
+    """Every method against the same algorithm's partial runs, task by task, with tests.
+
+    One row per (task, algorithm, method) where both have finished runs: seeds, means, their
+    difference, P(X > Y), the two-sided Mann-Whitney p (:func:`mann_whitney_p`), that p
+    Holm-adjusted over every row of the table (the family of this report's comparisons),
+    Welch's p, and ``verdict``: ``above`` / ``below`` where the adjusted p is under ``alpha``,
+    else ``n.s.``. Unfinished runs are left out: a test compares final scores."""
+    runs = runset.runs[runset.runs["finished"].astype(bool)]
+    runs = runs[np.isfinite(runs["last40"].to_numpy(float))]
+    rows = []
+    for algo, regime, method, partial in _contenders(runs):
+        for task in sorted(set(method["task"]) & set(partial["task"])):
+            x = method.loc[method["task"] == task, "last40"].to_numpy(float)
+            y = partial.loc[partial["task"] == task, "last40"].to_numpy(float)
+            (mx, sx, nx), (my, sy, ny) = mean_se(x), mean_se(y)
+            rows.append(
+                {
+                    "task": task,
+                    "algorithm": algorithm_label(algo),
+                    "method": regime,
+                    "seeds": nx,
+                    "partial_seeds": ny,
+                    "mean": mx,
+                    "partial_mean": my,
+                    "difference": mx - my,
+                    "p_improvement": probability_of_improvement(x, y),
+                    "mann_whitney_p": mann_whitney_p(x, y),
+                    "welch_p": welch_test(mx, sx, nx, my, sy, ny)[2],
+                }
+            )
+    table = pd.DataFrame(rows, columns=AGAINST_PARTIAL_COLUMNS)
+    if len(table):
+        table["holm_p"] = holm(table["mann_whitney_p"].to_numpy(float))
+        significant = table["holm_p"] < alpha
+        table["verdict"] = np.where(
+            significant, np.where(table["difference"] > 0, "above", "below"), "n.s."
+        )
+    return table
+
+
+def _against_partial_section(table: pd.DataFrame) -> list[str]:
+    if table.empty:
+        return []
+    lines = [
+        "### Each method against partial, task by task",
+        "",
+        (
+            "A method's finished seeds against the same algorithm's partial seeds on one task: "
+            "the means, P(X > Y), the two-sided Mann-Whitney U test (exact without ties, else "
+            "the normal approximation), its p Holm-adjusted over all "
+            f"{len(table)} comparison(s) of this table, and Welch's t-test. Verdict: the "
+            "adjusted p below 0.05. With 5 seeds against 5 the smallest Mann-Whitney p is "
+            "2/252 = 0.008; with 3 against 3, 0.1: fewer seeds can never be significant."
+        ),
+        "",
+        "| Task | Algorithm | method | mean (seeds) | partial (seeds) | P(X > Y) | "
+        "Mann-Whitney p | Holm p | Welch p | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.itertuples():
+        lines.append(
+            f"| {r.task} | {r.algorithm} | {r.method} | {_num(r.mean)} ({r.seeds}) | "
+            f"{_num(r.partial_mean)} ({r.partial_seeds}) | {r.p_improvement:.2f} | "
+            f"{dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
+            f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
+        )
+    lines.append("")
+    return lines
 
 
 # --------------------------------------------------------------------------- Markdown
@@ -407,7 +494,9 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
     return lines
 
 
-def _aggregate_section(aggregate: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
+def _aggregate_section(
+    aggregate: pd.DataFrame, runs: pd.DataFrame, against: pd.DataFrame
+) -> list[str]:
     lines = [
         "## Aggregate across tasks",
         "",
@@ -462,6 +551,7 @@ def _aggregate_section(aggregate: pd.DataFrame, runs: pd.DataFrame) -> list[str]
             )
         lines.append("")
         lines += _comparison_caveats(runs)
+    lines += _against_partial_section(against)
     return lines
 
 
@@ -661,7 +751,8 @@ def build_report(
     observability: ``task, algorithm, observability, metric, mean, se, n_seeds, thesis_mean,
     thesis_se`` then ``thesis_seeds, n_runs, n_unfinished``), ``aggregate.csv`` (IQM and
     probability of improvement with CIs), ``runs.csv`` (one row per run: the columns
-    of :data:`RUN_COLUMNS`) and ``figures/<task>.png`` / ``.pdf``.
+    of :data:`RUN_COLUMNS`), ``against_partial.csv`` where a method faces partial runs
+    (:func:`against_partial_frame`) and ``figures/<task>.png`` / ``.pdf``.
 
     Args:
         paths: run folders or trees of them (searched recursively); may be empty when
@@ -699,6 +790,9 @@ def build_report(
     listed = runs_frame(runset.runs)
     listed.to_csv(out / "runs.csv", index=False)
     aggregate.to_csv(out / "aggregate.csv", index=False)
+    against = against_partial_frame(runset)
+    if len(against):
+        against.to_csv(out / "against_partial.csv", index=False)
 
     runs = runset.runs
     n_unfinished = int((~runs["finished"]).sum())
@@ -720,12 +814,13 @@ def build_report(
             "95% CI of the mean over seeds."
         ),
         "",
-        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv).",
+        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv)"
+        + (", [against_partial.csv](against_partial.csv)." if len(against) else "."),
         "",
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out)
-    lines += _aggregate_section(aggregate, runs)
+    lines += _aggregate_section(aggregate, runs, against)
     lines += _runs_section(runs, listed)
     if runset.excluded:
         lines += ["", "## Excluded runs", "", "Left out of every table, figure and statistic:", ""]

@@ -22,8 +22,10 @@ from scipy import stats as sps
 __all__ = [
     "bootstrap_ci",
     "bootstrap_curve",
+    "holm",
     "iqm",
     "last_n_mean",
+    "mann_whitney_p",
     "mean_se",
     "minmax_normalise",
     "probability_of_improvement",
@@ -154,6 +156,42 @@ def probability_of_improvement(
         return float("nan")
     diff = x[:, None] - y[None, :]
     return float(((diff > 0) + 0.5 * (diff == 0)).mean())
+
+
+def mann_whitney_p(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray) -> float:
+    """Two-sided p-value of the Mann-Whitney U test of ``x`` against ``y`` (finite values).
+
+    Exact when no value ties, else SciPy's normal approximation with the tie correction; 1.0
+    when every value is the same (nothing tells the samples apart); NaN when a side is empty.
+    With 5 seeds against 5 the smallest possible p is 2/252 = 0.0079.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    x, y = x[np.isfinite(x)], y[np.isfinite(y)]
+    if x.size == 0 or y.size == 0:
+        return float("nan")
+    both = np.concatenate([x, y])
+    if np.all(both == both[0]):
+        return 1.0
+    ties = np.unique(both).size < both.size
+    method = "asymptotic" if ties else "exact"
+    return float(sps.mannwhitneyu(x, y, alternative="two-sided", method=method).pvalue)
+
+
+def holm(pvalues: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Holm-Bonferroni adjusted p-values of one family of tests (NaN entries left out of the
+    family and kept NaN): the k-th smallest of m is ``max over j <= k of (m - j + 1) p_(j)``,
+    capped at 1. Reject at level a where the adjusted p is below a."""
+    p = np.asarray(pvalues, dtype=float)
+    adjusted = np.full(p.shape, np.nan)
+    finite = np.flatnonzero(np.isfinite(p))
+    m = finite.size
+    order = finite[np.argsort(p[finite], kind="stable")]
+    running = 0.0
+    for rank, index in enumerate(order):
+        running = max(running, (m - rank) * p[index])
+        adjusted[index] = min(1.0, running)
+    return adjusted
 
 
 def _poi_batch(x: np.ndarray, y: np.ndarray) -> np.ndarray:
