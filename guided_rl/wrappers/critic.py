@@ -70,28 +70,22 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         full_history = np.asarray(full_history, np.float32)
         if self.extra == "full_history":
             return full_history
-        view = self.history.split_frames(full_history)[1][0].astype(np.float32)
+        view = self.history.newest_view(full_history)
         return np.concatenate([np.asarray(partial_history, np.float32), view])
-
-    def _current_extra(self) -> list[np.ndarray]:
-        """The current step's extra part, as pieces to concatenate (every step: no split of the
-        whole history, the same values as :meth:`_render`)."""
-        if self.hidden:  # test envs: nothing to render
-            return [np.zeros(self.extra_size, np.float32)]
-        if self.extra == "full_history":
-            return [self.history._histories["full"].ravel()]
-        return list(self.history.current_parts())
 
     def _with_extra(
         self, obs: np.ndarray, histories: tuple[np.ndarray, np.ndarray] | None = None
     ) -> np.ndarray:
         """``[obs | extra]`` (a fresh array); ``histories`` = (full, partial) renderings of
         another step than the current one (a recorded transition's), else the current step's."""
-        if histories is None or self.hidden:
-            extra = self._current_extra()
+        if self.hidden:  # test envs: nothing to render
+            extra = np.zeros(self.extra_size, np.float32)
         else:
-            extra = [self._render(*histories)]
-        return np.concatenate([np.asarray(obs, np.float32), *extra])
+            if histories is None:
+                current = self.history._histories
+                histories = (current["full"].ravel(), current["partial"].ravel())
+            extra = self._render(*histories)
+        return np.concatenate([np.asarray(obs, np.float32), extra])
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):

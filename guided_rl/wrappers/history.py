@@ -234,13 +234,12 @@ class HistoryObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
         )
         return flags, views, frames[:, self._action_slice]
 
-    def current_parts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(partial history, newest full view's head, its tail)`` of the current step, as views
-        of the wrapper's buffer (read them before the next step; copy to keep them). The newest
-        frame's full view is ``head`` then ``tail``: the view sits around the previous action."""
+    def newest_view(self, obs: np.ndarray) -> np.ndarray:
+        """The newest frame's view of an emitted (flat) observation: ``split_frames(obs)[1][0]``
+        without splitting the other frames (the critic reads it at every step)."""
         head, tail = self._view_slices
-        newest_full = self._stack[1, 0]
-        return self._stack[0].ravel(), newest_full[head], newest_full[tail]
+        newest = np.asarray(obs)[: self.frame_size]
+        return np.concatenate([newest[head], newest[tail]])
 
     _STATE = (
         "_histories",
