@@ -386,6 +386,40 @@ def test_each_method_is_tested_against_partial_task_by_task(tmp_path):
     assert "| RockSample(4,4) | TRPO | asymmetric | 8.00 (5) | 3.00 (5) | 1.00 | 0.00794 |" in text
 
 
+def test_every_two_methods_are_tested_against_each_other_task_by_task(tmp_path):
+    """Three methods of one algorithm on one task: three pairs in registry order, Holm over
+    those three alone; partial and another algorithm's lone method make no pair."""
+    for seed in range(5):
+        make_run(tmp_path, f"g{seed}", ROCK, "copos", "guided", seed, [1.0 + seed] * 40)
+        make_run(tmp_path, f"a{seed}", ROCK, "copos", "asymmetric", seed, [6.0 + seed] * 40)
+        make_run(tmp_path, f"d{seed}", ROCK, "copos", "distill", seed, [6.5 + seed] * 40)
+        make_run(tmp_path, f"p{seed}", ROCK, "copos", "partial", seed, [0.5 + seed] * 40)
+        make_run(tmp_path, f"t{seed}", ROCK, "trpo", "asymmetric", seed, [9.0] * 40)
+    make_run(tmp_path, "d5", ROCK, "copos", "distill", 5, [-9.0] * 40, finished=False)
+    path = build_report([tmp_path], tmp_path / "report", n_boot=50)
+    table = pd.read_csv(tmp_path / "report" / "between_methods.csv")
+    pairs = list(zip(table["method"], table["other"]))
+    assert pairs == [("guided", "asymmetric"), ("guided", "distill"), ("asymmetric", "distill")]
+    table = table.set_index(["method", "other"])
+    below = table.loc[("guided", "asymmetric")]
+    assert below["mann_whitney_p"] == pytest.approx(2 / 252)
+    assert below["holm_p"] == pytest.approx(3 * 2 / 252) and below["verdict"] == "below"
+    assert below["p_improvement"] == 0.0 and below["difference"] == pytest.approx(-5.0)
+    level = table.loc[("asymmetric", "distill")]
+    assert level["other_seeds"] == 5  # the unfinished distill seed is not tested
+    want = sps.mannwhitneyu(
+        [6.0, 7.0, 8.0, 9.0, 10.0], [6.5, 7.5, 8.5, 9.5, 10.5], alternative="two-sided", method="exact"
+    )
+    assert level["mann_whitney_p"] == pytest.approx(want.pvalue) and level["verdict"] == "n.s."
+    assert level["p_improvement"] == pytest.approx(10 / 25)
+    text = path.read_text()
+    assert "### Methods against each other, task by task" in text
+    assert (
+        "| RockSample(4,4) | COPOS | guided | asymmetric | 3.00 (5) | 8.00 (5) | 0.00 | 0.00794 | "
+        "0.0238 |" in text
+    )
+
+
 def test_report_files(report):
     out = report.parent
     assert report.name == "report.md"

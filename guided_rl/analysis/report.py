@@ -47,7 +47,14 @@ from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
 
-__all__ = ["aggregate_frame", "build_report", "normalised_scores", "table_frame"]
+__all__ = [
+    "against_partial_frame",
+    "aggregate_frame",
+    "between_methods_frame",
+    "build_report",
+    "normalised_scores",
+    "table_frame",
+]
 
 OBSERVABILITIES = ("full", "partial", "noisy")
 NORMALISATION = (
@@ -75,6 +82,10 @@ TABLE_COLUMNS = [
 ]
 AGAINST_PARTIAL_COLUMNS = [
     "task", "algorithm", "method", "seeds", "partial_seeds", "mean", "partial_mean",
+    "difference", "p_improvement", "mann_whitney_p", "holm_p", "welch_p", "verdict",
+]  # fmt: skip
+BETWEEN_METHODS_COLUMNS = [
+    "task", "algorithm", "method", "other", "seeds", "other_seeds", "mean", "other_mean",
     "difference", "p_improvement", "mann_whitney_p", "holm_p", "welch_p", "verdict",
 ]  # fmt: skip
 
@@ -238,16 +249,60 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
     return pd.DataFrame(rows, columns=AGGREGATE_COLUMNS)
 
 
+def _finished_scores(runset: RunSet) -> pd.DataFrame:
+    """The finished runs with a score: a test compares final scores."""
+    runs = runset.runs[runset.runs["finished"].astype(bool)]
+    return runs[np.isfinite(runs["last40"].to_numpy(float))]
+
+
+def _contending_methods(runs: pd.DataFrame, algo: str) -> list[str]:
+    """The methods of ``algo`` in ``runs`` that train for a partial test, in registry order
+    (guided first, as in the thesis)."""
+    present = set(runs.loc[runs["algo"] == algo, "regime"])
+    return [r for r in REGIMES if r not in ("full", BASELINE_METHOD) and r in present]
+
+
 def _contenders(runs: pd.DataFrame):
     """``(algo, method, its runs, the same algorithm's partial runs)`` for every method that
     trains for a partial test (guided first, as in the thesis) and has partial runs to face."""
-    contenders = [r for r in REGIMES if r not in ("full", BASELINE_METHOD)]
     for algo in sorted(runs["algo"].unique()):
         partial = runs[(runs["algo"] == algo) & (runs["regime"] == BASELINE_METHOD)]
-        for regime in contenders:
-            method = runs[(runs["algo"] == algo) & (runs["regime"] == regime)]
-            if not method.empty and not partial.empty:
-                yield algo, regime, method, partial
+        for regime in _contending_methods(runs, algo) if not partial.empty else []:
+            yield algo, regime, runs[(runs["algo"] == algo) & (runs["regime"] == regime)], partial
+
+
+def _test_row(x: np.ndarray, y: np.ndarray) -> dict:
+    """Seeds, means, difference, P(X > Y), Mann-Whitney p and Welch's p of ``x`` against
+    ``y`` (the ``other`` side's columns are renamed by the caller)."""
+    (mx, sx, nx), (my, sy, ny) = mean_se(x), mean_se(y)
+    return {
+        "seeds": nx,
+        "other_seeds": ny,
+        "mean": mx,
+        "other_mean": my,
+        "difference": mx - my,
+        "p_improvement": probability_of_improvement(x, y),
+        "mann_whitney_p": mann_whitney_p(x, y),
+        "welch_p": welch_test(mx, sx, nx, my, sy, ny)[2],
+    }
+
+
+def _with_holm(rows: list[dict], columns: list[str], alpha: float) -> pd.DataFrame:
+    """``rows`` as a table whose Mann-Whitney p values are Holm-adjusted over the whole
+    table, with ``verdict`` ``above`` / ``below`` where the adjusted p is under ``alpha``."""
+    table = pd.DataFrame(rows, columns=columns)
+    if len(table):
+        table["holm_p"] = holm(table["mann_whitney_p"].to_numpy(float))
+        significant = table["holm_p"] < alpha
+        table["verdict"] = np.where(
+            significant, np.where(table["difference"] > 0, "above", "below"), "n.s."
+        )
+    return table
+
+
+def _scores(cell: pd.DataFrame, task: str) -> np.ndarray:
+    """The last-40 scores of one cell's runs on ``task``."""
+    return cell.loc[cell["task"] == task, "last40"].to_numpy(float)
 
 
 def against_partial_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
@@ -258,37 +313,40 @@ def against_partial_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
     Holm-adjusted over every row of the table (the family of this report's comparisons),
     Welch's p, and ``verdict``: ``above`` / ``below`` where the adjusted p is under ``alpha``,
     else ``n.s.``. Unfinished runs are left out: a test compares final scores."""
-    runs = runset.runs[runset.runs["finished"].astype(bool)]
-    runs = runs[np.isfinite(runs["last40"].to_numpy(float))]
+    runs = _finished_scores(runset)
     rows = []
     for algo, regime, method, partial in _contenders(runs):
         for task in sorted(set(method["task"]) & set(partial["task"])):
-            x = method.loc[method["task"] == task, "last40"].to_numpy(float)
-            y = partial.loc[partial["task"] == task, "last40"].to_numpy(float)
-            (mx, sx, nx), (my, sy, ny) = mean_se(x), mean_se(y)
-            rows.append(
-                {
-                    "task": task,
-                    "algorithm": algorithm_label(algo),
-                    "method": regime,
-                    "seeds": nx,
-                    "partial_seeds": ny,
-                    "mean": mx,
-                    "partial_mean": my,
-                    "difference": mx - my,
-                    "p_improvement": probability_of_improvement(x, y),
-                    "mann_whitney_p": mann_whitney_p(x, y),
-                    "welch_p": welch_test(mx, sx, nx, my, sy, ny)[2],
-                }
-            )
-    table = pd.DataFrame(rows, columns=AGAINST_PARTIAL_COLUMNS)
-    if len(table):
-        table["holm_p"] = holm(table["mann_whitney_p"].to_numpy(float))
-        significant = table["holm_p"] < alpha
-        table["verdict"] = np.where(
-            significant, np.where(table["difference"] > 0, "above", "below"), "n.s."
-        )
-    return table
+            row = _test_row(_scores(method, task), _scores(partial, task))
+            row["partial_seeds"] = row.pop("other_seeds")
+            row["partial_mean"] = row.pop("other_mean")
+            rows.append({"task": task, "algorithm": algorithm_label(algo), "method": regime, **row})
+    return _with_holm(rows, AGAINST_PARTIAL_COLUMNS, alpha)
+
+
+def between_methods_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
+    """Every two methods of one algorithm against each other, task by task, with tests.
+
+    The methods that train for a partial test other than partial itself (guided, asymmetric,
+    ..., distill), each pair once in registry order (``method`` the earlier, ``other`` the
+    later), on each task where both have finished runs: the columns of
+    :func:`against_partial_frame`, Holm-adjusted over this table, a family of its own.
+    ``above`` means ``method`` scores higher than ``other``."""
+    runs = _finished_scores(runset)
+    rows = []
+    for algo in sorted(runs["algo"].unique()):
+        of_algo = runs[runs["algo"] == algo]
+        cells = {m: of_algo[of_algo["regime"] == m] for m in _contending_methods(runs, algo)}
+        methods = list(cells)
+        for i, method in enumerate(methods):
+            for other in methods[i + 1 :]:
+                for task in sorted(set(cells[method]["task"]) & set(cells[other]["task"])):
+                    row = _test_row(_scores(cells[method], task), _scores(cells[other], task))
+                    rows.append(
+                        {"task": task, "algorithm": algorithm_label(algo), "method": method,
+                         "other": other, **row}
+                    )  # fmt: skip
+    return _with_holm(rows, BETWEEN_METHODS_COLUMNS, alpha)
 
 
 def _against_partial_section(table: pd.DataFrame) -> list[str]:
@@ -314,6 +372,36 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
         lines.append(
             f"| {r.task} | {r.algorithm} | {r.method} | {_num(r.mean)} ({r.seeds}) | "
             f"{_num(r.partial_mean)} ({r.partial_seeds}) | {r.p_improvement:.2f} | "
+            f"{dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
+            f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
+        )
+    lines.append("")
+    return lines
+
+
+def _between_methods_section(table: pd.DataFrame) -> list[str]:
+    if table.empty:
+        return []
+    lines = [
+        "### Methods against each other, task by task",
+        "",
+        (
+            "Every two methods of one algorithm (partial aside: see above) on one task, with "
+            "the tests of the table above, Holm-adjusted over the "
+            f"{len(table)} comparison(s) of this table, a family of its own. `above`: the "
+            "first method scores higher. With k comparisons and 5 seeds a side the smallest "
+            "adjusted p is k x 0.008, so from 7 comparisons on no verdict can be significant "
+            "at 5 seeds: read P(X > Y) and the unadjusted p as description then."
+        ),
+        "",
+        "| Task | Algorithm | method | other | mean (seeds) | other (seeds) | P(X > Y) | "
+        "Mann-Whitney p | Holm p | Welch p | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in table.itertuples():
+        lines.append(
+            f"| {r.task} | {r.algorithm} | {r.method} | {r.other} | {_num(r.mean)} ({r.seeds}) | "
+            f"{_num(r.other_mean)} ({r.other_seeds}) | {r.p_improvement:.2f} | "
             f"{dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
             f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
         )
@@ -495,7 +583,7 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
 
 
 def _aggregate_section(
-    aggregate: pd.DataFrame, runs: pd.DataFrame, against: pd.DataFrame
+    aggregate: pd.DataFrame, runs: pd.DataFrame, against: pd.DataFrame, between: pd.DataFrame
 ) -> list[str]:
     lines = [
         "## Aggregate across tasks",
@@ -552,6 +640,7 @@ def _aggregate_section(
         lines.append("")
         lines += _comparison_caveats(runs)
     lines += _against_partial_section(against)
+    lines += _between_methods_section(between)
     return lines
 
 
@@ -752,7 +841,9 @@ def build_report(
     thesis_se`` then ``thesis_seeds, n_runs, n_unfinished``), ``aggregate.csv`` (IQM and
     probability of improvement with CIs), ``runs.csv`` (one row per run: the columns
     of :data:`RUN_COLUMNS`), ``against_partial.csv`` where a method faces partial runs
-    (:func:`against_partial_frame`) and ``figures/<task>.png`` / ``.pdf``.
+    (:func:`against_partial_frame`), ``between_methods.csv`` where two methods of one
+    algorithm share a task (:func:`between_methods_frame`) and ``figures/<task>.png`` /
+    ``.pdf``.
 
     Args:
         paths: run folders or trees of them (searched recursively); may be empty when
@@ -793,6 +884,9 @@ def build_report(
     against = against_partial_frame(runset)
     if len(against):
         against.to_csv(out / "against_partial.csv", index=False)
+    between = between_methods_frame(runset)
+    if len(between):
+        between.to_csv(out / "between_methods.csv", index=False)
 
     runs = runset.runs
     n_unfinished = int((~runs["finished"]).sum())
@@ -815,12 +909,14 @@ def build_report(
         ),
         "",
         "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv)"
-        + (", [against_partial.csv](against_partial.csv)." if len(against) else "."),
+        + (", [against_partial.csv](against_partial.csv)" if len(against) else "")
+        + (", [between_methods.csv](between_methods.csv)" if len(between) else "")
+        + ".",
         "",
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out)
-    lines += _aggregate_section(aggregate, runs, against)
+    lines += _aggregate_section(aggregate, runs, against, between)
     lines += _runs_section(runs, listed)
     if runset.excluded:
         lines += ["", "## Excluded runs", "", "Left out of every table, figure and statistic:", ""]
