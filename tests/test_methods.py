@@ -551,6 +551,40 @@ def test_a_students_own_teacher_gets_its_algorithms_parameters_and_the_student_d
         build(dataclasses.replace(cfg, teacher_steps=None, teacher="runs/t"))
 
 
+def test_a_copos_student_trains_its_own_safe_mode_teacher_end_to_end(tmp_path):
+    """The methods preset's distill cell (COPOS in safe mode, its own teacher): the teacher
+    trains with ``mode``, the student without it, and the run finishes (it once failed once
+    its teacher was trained: the student was built with the teacher's ``mode``)."""
+    from guided_rl.experiments.train import TEACHER_FOLDER
+
+    out = tmp_path / "student"
+    argv = [
+        "train", "--task", ROCK, "--algo", "copos", "--regime", "distill", "--teacher-steps",
+        "128", "--steps", "128", "--set", "n_steps=64", "--set", "mode=safe", "--n-envs", "2",
+        "--no-progress", "--out", str(out),
+    ]  # fmt: skip
+    assert main(argv) == 0
+    assert TrainConfig.load(out / TEACHER_FOLDER / "config.json").algo_kwargs["mode"] == "safe"
+    assert json.loads((out / "summary.json").read_text())["teacher_steps"] == 128
+
+
+def test_a_preset_student_of_a_trained_teacher_takes_no_teacher_only_parameter():
+    from guided_rl.experiments.presets import get_preset
+
+    def distill(**teacher):
+        (config,) = get_preset("methods").runs(
+            seeds=1, tasks=["Hopper-POMDP"], algos=["copos"], regimes=["distill"], **teacher
+        )
+        return config
+
+    taught = distill(teacher="runs/t/{task}/seed{seed}")
+    assert taught.teacher == "runs/t/Hopper-POMDP/seed0" and "mode" not in taught.algo_kwargs
+    assert taught.algo_kwargs["n_steps"] == 400  # the batch is the student's too
+    own = distill()
+    assert own.teacher_steps == own.steps and own.algo_kwargs["mode"] == "safe"  # its teacher's
+    build(taught)  # the student builds (its teacher is loaded when first needed)
+
+
 def test_the_methods_preset_compares_every_method_on_the_thesis_cells():
     from guided_rl.experiments.presets import COMPARED_METHODS, get_preset
 

@@ -135,7 +135,7 @@ class Preset:
                                 },
                                 # --set values win over the cell's own hyperparameters.
                                 "algo_kwargs": {
-                                    **cell_fields["algo_kwargs"],
+                                    **_cell_parameters(cell, cell_fields, teacher),
                                     **overrides.get("algo_kwargs", {}),
                                 },
                             },
@@ -160,6 +160,19 @@ class Preset:
             if cell.regime == BASELINE_METHOD
         ]
         return (*self.cells, *extra)
+
+
+def _cell_parameters(cell: Cell, cell_fields: dict[str, Any], teacher: str | None) -> dict:
+    """The cell's hyperparameters for one of its runs. A student taught by a trained teacher
+    (``--teacher``) takes only the part that is not the algorithm's alone: the cell's COPOS
+    ``mode`` says how a teacher trains, and this one has (a student that trains its own
+    teacher keeps them all and hands the teacher its part)."""
+    kwargs = cell_fields["algo_kwargs"]
+    if teacher is None or not get_method(cell.regime).teacher:
+        return kwargs
+    from guided_rl.experiments.algorithms import split_for_own_teacher
+
+    return split_for_own_teacher(cell.algo, kwargs)[0]
 
 
 def distill_budget(regime: str, budget: int, teacher_share: float | None) -> dict[str, int]:

@@ -208,10 +208,15 @@ def own_teacher(config: TrainConfig) -> TrainConfig:
 
 
 def student_config(config: TrainConfig, out: Path) -> TrainConfig:
-    """``config`` as the student is built from it: a run's own teacher is ``out/teacher``."""
+    """``config`` as the student is built from it: a run's own teacher is ``out/teacher``, and
+    the student keeps the part of ``--set`` that is not its teacher's alone (COPOS's ``mode``
+    trained the teacher; DAgger has none)."""
     if not config.teacher_steps:
         return config
-    return dataclasses.replace(config, teacher=str(out / TEACHER_FOLDER), teacher_steps=None)
+    return dataclasses.replace(
+        config, teacher=str(out / TEACHER_FOLDER), teacher_steps=None,
+        algo_kwargs=split_for_own_teacher(config.algo, config.algo_kwargs)[0],
+    )  # fmt: skip
 
 
 def teacher_steps(config: TrainConfig) -> int | None:
