@@ -420,6 +420,24 @@ def test_every_two_methods_are_tested_against_each_other_task_by_task(tmp_path):
     )
 
 
+@pytest.mark.parametrize(
+    "started, finished, code",
+    [
+        ({"git_commit": "1234abcdef"}, {}, "1234abc"),  # a run finished before summary had code
+        ({"git_commit": "1234abcdef", "git_dirty": False}, {"git_commit": "1234abcdef"}, "1234abc"),
+        ({"git_commit": "1234abcdef", "git_dirty": True}, {}, "1234abc+dirty"),
+        ({"git_commit": "1234abcdef"}, {"git_commit": "fedcba9876", "git_dirty": True},
+         "1234abc>fedcba9+dirty"),
+        ({}, {}, ""),
+    ],
+)  # fmt: skip
+def test_runs_csv_names_the_code_that_started_and_finished_a_run(started, finished, code):
+    from guided_rl.analysis.runs import _provenance
+
+    config = {"_meta": {"system": {**started, "numpy": "2.4.6"}}}
+    assert _provenance(config, {"code": finished}) == {"code": code, "stack": "numpy=2.4.6"}
+
+
 def test_report_files(report):
     out = report.parent
     assert report.name == "report.md"

@@ -3,6 +3,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -116,6 +117,33 @@ def test_sweep_with_a_killed_worker_finishes_on_rerun(tmp_path):
     # every run finished exactly once: a third sweep has nothing to do
     third = subprocess.run(sweep_cmd(out), capture_output=True, text=True, timeout=300)
     assert "2 finished, 0 to do" in third.stdout
+
+
+def test_a_sweeps_trainings_import_the_sweeps_own_code(tmp_path):
+    """Started in a folder that holds another guided_rl (a checkout whose working tree is not
+    the code meant), the sweep's trainings still run the code of the sweep itself."""
+    import json
+
+    import guided_rl
+
+    decoy = tmp_path / "checkout" / "guided_rl"
+    decoy.mkdir(parents=True)
+    (decoy / "__init__.py").write_text("raise ImportError('the working tree of another checkout')\n")
+    out = tmp_path / "sweep"
+    argv = sweep_cmd(out)
+    argv[argv.index("guided") - 1 : argv.index("guided") + 1] = []  # one run: partial
+    argv[argv.index("6000")] = "500"
+    argv.insert(1, "-P")  # the sweep itself leaves the current folder off its path
+    code = str(Path(guided_rl.__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": code}  # the sweep runs the code under test
+    env.pop("PYTHONSAFEPATH", None)
+    done = subprocess.run(
+        argv, cwd=decoy.parent, env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    run = out / "RockSample-4-4" / "trpo-partial" / "seed0"
+    system = json.loads((run / "config.json").read_text())["_meta"]["system"]
+    assert system["code_path"] == str(Path(guided_rl.__file__).resolve().parent)
 
 
 def test_missing_ray_address_is_a_clear_error(tmp_path, capsys):

@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -75,6 +76,47 @@ def test_run_folder_for_each_algorithm(tmp_path, algo, task):
     )
     config = TrainConfig.load(out / "config.json")  # config.json reruns the run
     assert (config.task, config.algo, config.regime) == (task, algo, "guided")
+
+
+def test_a_run_records_the_code_it_imported(tmp_path):
+    """config.json says which checkout the run's code came from and which commit that was,
+    and summary.json the code of the session that finished it."""
+    import guided_rl
+    from guided_rl.experiments.train import code_identity
+
+    out = train(tmp_path, "ppo-code", "guided_rl/RockSample-4-4-v0", "ppo")
+    system = json.loads((out / "config.json").read_text())["_meta"]["system"]
+    assert system["code_path"] == str(Path(guided_rl.__file__).resolve().parent)
+    assert (system["git_commit"], system["git_dirty"]) == code_identity()
+    finished = json.loads((out / "summary.json").read_text())["code"]
+    assert (finished["git_commit"], finished["git_dirty"]) == code_identity()
+
+
+def test_code_identity_is_the_commit_and_whether_the_package_differs_from_it(tmp_path):
+    from guided_rl.experiments.train import code_identity
+
+    def git(*args):
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    package = tmp_path / "pkg"
+    package.mkdir()
+    (package / "a.py").write_text("x = 1\n")
+    assert code_identity(package) == (None, False)  # not a checkout
+    git("init", "-q")
+    git("add", "pkg/a.py")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "a")
+    head = subprocess.run(
+        ["git", "rev-parse", "HEAD"], cwd=tmp_path, capture_output=True, text=True
+    ).stdout.strip()
+    code_identity.cache_clear()
+    (package / "new.py").write_text("")  # untracked: not the code of any commit, not dirty
+    (tmp_path / "notes.txt").write_text("")  # outside the package
+    assert code_identity(package) == (head, False)
+    (package / "a.py").write_text("x = 2\n")
+    code_identity.cache_clear()
+    assert code_identity(package) == (head, True)
+    (package / "a.py").write_text("x = 3\n")
+    assert code_identity(package) == (head, True)  # once per process: the code at its start
 
 
 def test_discounted_return_uses_gamma_095(tmp_path):

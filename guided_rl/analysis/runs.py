@@ -366,7 +366,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         # Which code and software stack made the run, so that seeds combined from several
         # reports (grl summary) say where each came from (the same seed on another MuJoCo or
         # NumPy build is another run: docs/results.md, "another software stack").
-        **_provenance(config),
+        **_provenance(config, summary),
         "resumed_from_step": float(summary.get("resumed_from_step") or np.nan),
         **final_eval,
     }
@@ -377,13 +377,23 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
 STACK_LIBRARIES = ("mujoco", "box2d", "numpy", "scipy", "torch", "gymnasium", "stable_baselines3")
 
 
-def _provenance(config: dict) -> dict[str, str]:
-    """``code``: the git commit (7 characters) of the code that made the run; ``stack``: the
-    versions of :data:`STACK_LIBRARIES` it ran on. Empty where config.json does not say."""
+def _code(system: dict) -> str:
+    """A process's code as 7 characters of its commit, ``+dirty`` where tracked files of the
+    package differed from that commit; empty where not recorded."""
+    commit = (system.get("git_commit") or "")[:7]
+    return f"{commit}+dirty" if commit and system.get("git_dirty") else commit
+
+
+def _provenance(config: dict, summary: dict) -> dict[str, str]:
+    """``code``: the git commit (7 characters) of the code that started the run, ``+dirty``
+    where that code had uncommitted changes, and ``>`` the finishing code where a resume
+    finished it with other code (``3e20d37>3bbb32d``); ``stack``: the versions of
+    :data:`STACK_LIBRARIES` it ran on. Empty where config.json does not say."""
     system = (config.get("_meta") or {}).get("system") or {}
-    commit = system.get("git_commit") or ""
+    started, finished = _code(system), _code(summary.get("code") or {})
+    code = started if not finished or finished == started else f"{started}>{finished}"
     stack = " ".join(f"{name}={system[name]}" for name in STACK_LIBRARIES if system.get(name))
-    return {"code": commit[:7], "stack": stack}
+    return {"code": code, "stack": stack}
 
 
 def _check_summary(folder: Path, summary: dict, metric: str, values: np.ndarray) -> None:

@@ -22,7 +22,7 @@ from typing import Any
 from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.lock import is_locked
 from guided_rl.experiments.presets import short_name
-from guided_rl.experiments.train import run_state
+from guided_rl.experiments.train import PACKAGE_FOLDER, run_state
 
 BACKENDS = ("local", "ray")
 
@@ -245,6 +245,7 @@ def _run_local_loop(todo, workers, status, total, echo, out, active) -> None:
                     ],
                     stdout=handle,
                     stderr=subprocess.STDOUT,
+                    env=_same_code_env(),
                 )
             active[proc] = (run, time.perf_counter(), log)
         time.sleep(0.2)
@@ -257,6 +258,18 @@ def _run_local_loop(todo, workers, status, total, echo, out, active) -> None:
                 status[run.name] = f"failed: exit code {proc.returncode}, see {log}"
                 outcome = status[run.name]
             _progress(status, total, run.name, outcome, started, echo)
+
+
+def _same_code_env() -> dict[str, str]:
+    """The environment of a sweep's trainings: they import the guided_rl this sweep runs.
+    ``python -m`` would put the current folder first on ``sys.path``, so a sweep started in
+    one checkout with another one's code (a campaign's worktree) would train that folder's
+    working tree; ``PYTHONSAFEPATH`` leaves it out and ``PYTHONPATH`` names this code."""
+    env = dict(os.environ)
+    here = str(PACKAGE_FOLDER.parent)
+    env["PYTHONPATH"] = os.pathsep.join([here, *filter(None, [env.get("PYTHONPATH")])])
+    env["PYTHONSAFEPATH"] = "1"
+    return env
 
 
 # ---------------------------------------------------------------------- ray

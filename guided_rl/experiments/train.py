@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import importlib.util
 import io
 import json
@@ -11,6 +12,7 @@ import os
 import pickle
 import platform
 import shutil
+import subprocess
 import sys
 import time
 import warnings
@@ -57,6 +59,9 @@ from guided_rl.wrappers.critic import CriticObservation
 from guided_rl.wrappers.finite import FiniteCheck
 from guided_rl.wrappers.history import HistoryObservation
 from guided_rl.wrappers.vector import SharedInfoVecEnv
+
+PACKAGE_FOLDER = Path(__file__).resolve().parents[1]
+"""The folder guided_rl is imported from (the checkout whose code a run executes)."""
 
 
 class TruncationAsTermination(VecEnvWrapper):
@@ -354,30 +359,43 @@ def run_sb3_logger(out: Path, step: int, tensorboard: bool) -> Logger:
     return Logger(str(csv_dir), formats)
 
 
-def system_info() -> dict[str, Any]:
-    import subprocess
+@functools.cache
+def code_identity(folder: Path = PACKAGE_FOLDER) -> tuple[str | None, bool]:
+    """``(commit, dirty)`` of the code in ``folder`` (guided_rl's own folder by default): the
+    git ``HEAD`` of its repository and whether a tracked file under ``folder`` differs from it.
+    ``(None, False)`` outside a git checkout. Computed once per process, at its first call,
+    which :func:`train` makes before anything else: a commit made while a run trains is not the
+    code that run imported."""
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", *args], capture_output=True, text=True, cwd=folder, timeout=5
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
 
+    commit = git("rev-parse", "HEAD") or None
+    changed = git("status", "--porcelain", "--untracked-files=no", "--", ".") if commit else None
+    return commit, bool(changed)
+
+
+def system_info() -> dict[str, Any]:
+    """The code and software stack of this process (config.json's ``_meta.system``):
+    ``git_commit`` and ``git_dirty`` (:func:`code_identity`), ``code_path`` (the folder
+    guided_rl was imported from: a checkout other than the one you meant shows here), then the
+    versions of Python, torch, the RL libraries and the simulators."""
     import gymnasium
     import sb3_contrib
     import stable_baselines3
 
     import guided_rl
 
-    try:
-        commit = (
-            subprocess.run(
-                ["git", "rev-parse", "HEAD"],
-                capture_output=True,
-                text=True,
-                cwd=Path(__file__).parent,
-                timeout=5,
-            ).stdout.strip()
-            or None
-        )
-    except (OSError, subprocess.SubprocessError):
-        commit = None
+    commit, dirty = code_identity()
     return {
         "git_commit": commit,
+        "git_dirty": dirty,
+        "code_path": str(PACKAGE_FOLDER),
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "guided_rl": guided_rl.__version__,
@@ -479,6 +497,7 @@ def train(config: TrainConfig, out: str | Path, argv: list[str] | None = None) -
     logged after it are written again, identically); a finished run is returned untouched; a
     run with another config is an error.
     """
+    code_identity()  # the code this process imported, before a teacher's hours of training
     out = Path(out)
     state = run_state(out)
     if state in ("resumable", "finished"):
@@ -602,6 +621,8 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
         "wall_time_s": round(wall, 2),
         "steps_per_s": round(remaining / wall, 1) if wall > 0 and remaining > 0 else None,
         "teacher_steps": taught,
+        # the code of the session that finished the run (config.json has the one that began it)
+        "code": dict(zip(("git_commit", "git_dirty"), code_identity())),
     }
     # Written last and atomically: its presence marks the run finished.
     tmp = out / f"summary.json.{os.getpid()}.tmp"
