@@ -349,6 +349,15 @@ def between_methods_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
     return _with_holm(rows, BETWEEN_METHODS_COLUMNS, alpha)
 
 
+def _test_cells(r) -> str:
+    """The Markdown cells of one test row (:func:`_test_row` with Holm and verdict), from
+    P(X > Y) to the verdict."""
+    return (
+        f"{r.p_improvement:.2f} | {dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
+        f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
+    )
+
+
 def _against_partial_section(table: pd.DataFrame) -> list[str]:
     if table.empty:
         return []
@@ -371,9 +380,7 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
     for r in table.itertuples():
         lines.append(
             f"| {r.task} | {r.algorithm} | {r.method} | {_num(r.mean)} ({r.seeds}) | "
-            f"{_num(r.partial_mean)} ({r.partial_seeds}) | {r.p_improvement:.2f} | "
-            f"{dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
-            f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
+            f"{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r)}"
         )
     lines.append("")
     return lines
@@ -401,9 +408,7 @@ def _between_methods_section(table: pd.DataFrame) -> list[str]:
     for r in table.itertuples():
         lines.append(
             f"| {r.task} | {r.algorithm} | {r.method} | {r.other} | {_num(r.mean)} ({r.seeds}) | "
-            f"{_num(r.other_mean)} ({r.other_seeds}) | {r.p_improvement:.2f} | "
-            f"{dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
-            f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
+            f"{_num(r.other_mean)} ({r.other_seeds}) | {_test_cells(r)}"
         )
     lines.append("")
     return lines
