@@ -411,6 +411,34 @@ def test_the_student_fits_the_teachers_labels(teacher):
     venv.close()
 
 
+def test_the_fit_on_features_computed_once_gives_the_student_of_the_per_minibatch_fit(teacher):
+    """The fit filters the whole dataset once and steps Adam over all parameters in one call;
+    the student must be the one that filtering each minibatch and SB3's single-tensor Adam give,
+    bit for bit."""
+    students = []
+    for per_minibatch in (False, True):
+        venv, model, *_ = build(distill_config(teacher))
+        model._teacher_model = ConstantTeacher(venv.get_attr("history")[0].frame_size)
+        model.learn(64 * 2)  # a dataset of 256 rows, one fit
+        n = len(model.replay_buffer)
+        assert model._fit_features(n).shape == (n, model.observation_space.shape[0])
+        if per_minibatch:
+            model._fit_features = lambda n: None
+            for group in model.policy.optimizer.param_groups:
+                group["foreach"] = None  # PyTorch's CPU default: parameter by parameter
+        else:
+            assert all(group["foreach"] for group in model.policy.optimizer.param_groups)
+        before = model.policy.action_net.weight.detach().clone()
+        np.random.seed(7)
+        model.train()
+        assert not th.equal(model.policy.action_net.weight, before), "the fit moved the student"
+        students.append(model.policy.state_dict())
+        venv.close()
+    fast, slow = students
+    for name in slow:
+        assert th.equal(fast[name], slow[name]), name
+
+
 def test_a_distilled_student_plays_test_episodes_alone(tmp_path, teacher):
     import guided_rl
     from guided_rl.experiments.evaluation import episode_results

@@ -24,10 +24,24 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+from stable_baselines3.common.torch_layers import FlattenExtractor
 from stable_baselines3.common.utils import obs_as_tensor
 
 from guided_rl.algos.asymmetric import AsymmetricActorCriticPolicy
-from guided_rl.algos.baselines import update_obs_filters, with_obs_filter
+from guided_rl.algos.baselines import RunningObsFilter, update_obs_filters, with_obs_filter
+
+# rows of the dataset whose features are computed in one call (a Hopper chunk is about 30 MB)
+_FEATURE_CHUNK = 50_000
+
+
+def _with_foreach_adam(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """SB3's Adam for a policy (ε 1e-5) stepping all parameters in one call: on the CPU the
+    same arithmetic tensor by tensor, bit for bit, without the Python loop over parameters.
+    ``policy_kwargs`` naming an optimizer or its keywords keep theirs."""
+    kwargs = dict(policy_kwargs)
+    if "optimizer_class" not in kwargs:
+        kwargs.setdefault("optimizer_kwargs", {"eps": 1e-5, "foreach": True})
+    return kwargs
 
 
 class DemonstrationSet:
@@ -133,7 +147,9 @@ class DAgger(OnPolicyAlgorithm):
             max_grad_norm=10.0,
             use_sde=False,
             sde_sample_freq=-1,
-            policy_kwargs=with_obs_filter(policy_kwargs, clip=5.0, var_floor=1e-2, count0=1e-2),
+            policy_kwargs=_with_foreach_adam(
+                with_obs_filter(policy_kwargs, clip=5.0, var_floor=1e-2, count0=1e-2)
+            ),
             seed=seed,
             device=device,
             verbose=verbose,
@@ -257,6 +273,41 @@ class DAgger(OnPolicyAlgorithm):
         callback.on_rollout_end()
         return True
 
+    def _fit_features(self, n: int) -> th.Tensor | None:
+        """The student's features of the first ``n`` dataset rows, computed once per fit, or
+        ``None`` where its features extractor must run inside the fit.
+
+        The running filter (and a plain flatten) has no parameters, no randomness and fixed
+        statistics during a fit, and acts element by element: its output for a row does not
+        depend on the minibatch the row is in, so computing it once gives every minibatch the
+        same features, bit for bit (``benchmarks/bench_distill.py``; a Hopper dataset of 200,000
+        rows holds about 120 MB of them during the fit). Rows get the zeros of a test episode
+        in the full part (the student reads the partial part only)."""
+        extractor = self.policy.pi_features_extractor
+        if not isinstance(extractor, (RunningObsFilter, FlattenExtractor)):
+            return None
+        data = self.replay_buffer
+        pad = self.observation_space.shape[0] - self.actor_size
+        chunks = []
+        with th.no_grad():
+            for start in range(0, n, _FEATURE_CHUNK):
+                part = th.as_tensor(data.observations[start : min(n, start + _FEATURE_CHUNK)])
+                obs = th.cat([part, part.new_zeros(len(part), pad)], 1).to(self.device)
+                chunks.append(self.policy.extract_features(obs, extractor))
+        return th.cat(chunks)
+
+    def _minibatch_distribution(self, idx: th.Tensor, features: th.Tensor | None):
+        """π(·|rows ``idx``) of the student, from precomputed features where there are some."""
+        if features is None:
+            data = self.replay_buffer
+            width = self.observation_space.shape[0] - self.actor_size
+            pad = np.zeros((len(idx), width), np.float32)
+            obs = np.concatenate([data.observations[idx.numpy()], pad], 1)
+            return self.policy.get_distribution(th.as_tensor(obs, device=self.device))
+        rows = th.index_select(features, 0, idx)  # faster than features[idx]
+        latent = self.policy.mlp_extractor.forward_actor(rows)
+        return self.policy._get_action_dist_from_latent(latent)
+
     def train(self) -> None:
         """Fit the student to the aggregated dataset by maximum likelihood."""
         self.policy.set_training_mode(True)
@@ -272,22 +323,21 @@ class DAgger(OnPolicyAlgorithm):
         if n == 0:
             return
         discrete = isinstance(self.action_space, spaces.Discrete)
-        pad = np.zeros((1, self.observation_space.shape[0] - self.actor_size), np.float32)
+        features = self._fit_features(n)
+        labels = th.as_tensor(data.actions[:n], device=self.device)
+        if discrete:
+            labels = labels.flatten()
+        parameters = list(self.policy.parameters())  # walking the modules costs a step's tenth
         losses = []
         for _ in range(self.n_epochs):
             order = np.random.permutation(n)
             for start in range(0, n, self.batch_size):
-                idx = order[start : start + self.batch_size]
-                # The student reads the partial part only: the full part is zeros, as in tests.
-                obs = np.concatenate([data.observations[idx], np.repeat(pad, len(idx), 0)], 1)
-                obs_t = th.as_tensor(obs, device=self.device)
-                actions = th.as_tensor(data.actions[idx], device=self.device)
-                distribution = self.policy.get_distribution(obs_t)
-                log_prob = distribution.log_prob(actions.flatten() if discrete else actions)
-                loss = -log_prob.mean()
+                idx = th.as_tensor(order[start : start + self.batch_size])
+                distribution = self._minibatch_distribution(idx, features)
+                loss = -distribution.log_prob(th.index_select(labels, 0, idx)).mean()
                 self.policy.optimizer.zero_grad()
                 loss.backward()
-                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)
                 self.policy.optimizer.step()
                 losses.append(float(loss.detach()))
         self._n_updates += self.n_epochs
