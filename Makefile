@@ -33,12 +33,12 @@ MARKS  := $(if $(filter 1,$(SLOW)),-m "slow or not slow",)
 
 # pytest exits 5 when it collected no test: that must fail, never pass silently.
 test: $(VENV)/.installed-dev
-	$(BIN)/python -m pytest -q -n $(JOBS) $(MARKS); rc=$$?; \
+	$(BIN)/python -m pytest -q -n $(JOBS) --maxschedchunk 1 $(MARKS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; \
 	exit $$rc
 
 test-slow: $(VENV)/.installed-dev
-	$(BIN)/python -m pytest -q -n $(JOBS) -m slow; rc=$$?; \
+	$(BIN)/python -m pytest -q -n $(JOBS) --maxschedchunk 1 -m slow; rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test-slow: no slow tests collected" >&2; exit 1; fi; \
 	exit $$rc
 

@@ -98,3 +98,31 @@ if "grl-test/Toy-v0" not in gym.registry:
     gym.register(
         "grl-test/ToyBox-v0", entry_point="tests.conftest:ToyPOMDP", kwargs={"discrete": False}
     )
+
+
+# The longest tests first (seconds measured on a 2-core machine with two trainings running,
+# `pytest -n 0 -m "slow or not slow" --durations=0`: the Ray sweep 267, COPOS's learning checks
+# 92 / 91 / 75, the kill-and-resume runs 20-96 each, a sweep with a killed worker 52, the freeze
+# check 32, the run locks 10-20). With `--maxschedchunk 1` (Makefile) pytest-xdist hands out
+# tests one by one in this order, so a long test never starts last while the other process
+# idles: simulated from those durations, the suite's wall time on 2 processes falls from 726 s
+# to 594 s (the sum is 1,187 s).
+LONG_FIRST = (
+    "tests/test_sweep.py::test_ray_backend_matches_local_backend_and_stops_on_sigterm",
+    "tests/test_copos_learning.py::",
+    "tests/test_resume.py::",
+    "tests/test_sweep.py::test_sweep_with_a_killed_worker_finishes_on_rerun",
+    "tests/test_copos_freeze.py::",
+    "tests/test_run_lock.py::",
+)
+
+
+def _long_rank(item: pytest.Item) -> int:
+    for rank, prefix in enumerate(LONG_FIRST):
+        if item.nodeid.startswith(prefix):
+            return rank
+    return len(LONG_FIRST)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    items.sort(key=_long_rank)  # stable: the rest keep pytest's order

@@ -20,6 +20,8 @@ pytestmark = pytest.mark.slow
 
 # Calibrated with benchmarks/calibrate_copos.py (COPOS faithful vs sb3-contrib TRPO, same seeds):
 # CartPole 150k: COPOS 496.9 / 500.0 / 492.2 (seeds 0, 1, 2), TRPO 500.0 / 500.0 (seeds 0, 1).
+# The check runs 120k: the last-40 COPOS return there is 500.0 / 492.4 / 448.4 (seeds 0, 1, 2;
+# at 100k 498.9 / 500.0 / 312.1), far above the threshold at a fifth less CI time.
 # Pendulum (numbers in docs/copos.md, "Results"): with the 'auto' β the entropy is a forced schedule
 # (H0 -> -H0 over the run, copos_reference §6) and the KL bound then limits the mean's step to
 # ~σ·sqrt(2ε) per iteration, so the return depends on the budget: 150k -1127 / -1020, 300k -717 / -600
@@ -27,7 +29,7 @@ pytestmark = pytest.mark.slow
 # CI, so the learning check runs the continuous COPOS step with the entropy constraint off (ω = 0;
 # 150k: -244 / -188, better than TRPO), which must learn like TRPO; the 'auto' schedule is checked on a short run here and
 # exactly in tests/test_copos.py (copos_reference §9 item 14).
-CARTPOLE_STEPS, CARTPOLE_THRESHOLD = 150_000, 300.0
+CARTPOLE_STEPS, CARTPOLE_THRESHOLD = 120_000, 300.0
 PENDULUM_STEPS, PENDULUM_THRESHOLD = 150_000, -600.0  # calibrated: -244 / -188 (seeds 0, 1)
 SCHEDULE_STEPS, SCHEDULE_ITERS = 300_000, 10  # budget of copos_reference §9 item 16; 10 iterations
 

@@ -63,7 +63,7 @@ RUNS = {
         "--regime",
         "guided",
         "--steps",
-        "2500",
+        "1500",
         "--set",
         "learning_starts=200",
         "--set",
