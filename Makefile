@@ -31,6 +31,8 @@ demo: $(VENV)/.installed
 # share them out with the rest (one session balances better than two in a row).
 MARKS  := $(if $(filter 1,$(SLOW)),-m "slow or not slow",)
 
+# --maxschedchunk 1: tests go out one by one, the longest first (tests/conftest.py), so no
+# long test starts last while the other process idles.
 # pytest exits 5 when it collected no test: that must fail, never pass silently.
 test: $(VENV)/.installed-dev
 	$(BIN)/python -m pytest -q -n $(JOBS) --maxschedchunk 1 $(MARKS); rc=$$?; \
