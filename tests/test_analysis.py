@@ -21,6 +21,7 @@ from guided_rl.analysis.runs import (
 from guided_rl.analysis.stats import (
     bootstrap_ci,
     bootstrap_curve,
+    escape_count_p,
     holm,
     iqm,
     last_n_mean,
@@ -31,6 +32,7 @@ from guided_rl.analysis.stats import (
     stratified_bootstrap_ci,
     stratified_iqm,
     stratified_probability_of_improvement,
+    two_point_reading,
     welch_test,
 )
 
@@ -503,6 +505,51 @@ def test_report_counts_the_seeds_that_ended_at_a_reference_value(tmp_path):
         "| COPOS partial | 10.05 | +1.48 | -7.95 | -12.36 | 2 of 3 leaving East at once |" in text
     )
     assert "| COPOS-guided partial | 8.58 | +0.01 | -9.42 | -13.83 | none |" in text
+
+
+def test_two_point_reading_and_the_escape_count_by_hand():
+    # the thesis's COPOS partial RockSample(4,4), 9.95 ± 0.28 over 50 seeds, trap 8.57375:
+    # d = 1.37625, sd² = 0.28² · 50 = 3.92, share = d² / (d² + sd²), v = trap + d / share
+    share, value = two_point_reading(9.95, 0.28, 50, 10 * 0.95**3)
+    d2 = 1.37625**2
+    assert share == pytest.approx(d2 / (d2 + 3.92))
+    assert value == pytest.approx(10 * 0.95**3 + 1.37625 / share)
+    assert (round(share, 3), round(value, 2)) == (0.326, 12.8)
+    # mixing runs at the trap and at v with that share gives back the cell's mean and spread
+    n_escaped = 10_000
+    runs = np.r_[np.full(round(n_escaped * (1 - share) / share), 10 * 0.95**3), np.full(n_escaped, value)]
+    assert runs.mean() == pytest.approx(9.95, abs=1e-3)
+    assert runs.std() == pytest.approx(0.28 * 50**0.5, abs=1e-3)
+    assert two_point_reading(8.5, 0.2, 50, 10 * 0.95**3) == (0.0, pytest.approx(float("nan"), nan_ok=True))
+    # 0 of 9 under that share: (1 - share)^9; 3 of 3 under 0.5: 0.125
+    assert escape_count_p(0, 9, share) == ("as few", pytest.approx((1 - share) ** 9))
+    assert escape_count_p(3, 3, 0.5) == ("as many", pytest.approx(0.125))
+    assert escape_count_p(2, 4, 0.5) == ("as many", pytest.approx(11 / 16))
+
+
+def test_report_tests_each_cells_escapes_from_the_trap_against_the_thesis(tmp_path):
+    """RockSample's exit policy is the task's trap: each cell's seeds that ended above it are
+    counted and set against the thesis's cell read as a two-point mixture."""
+    exit_value = 10 * 0.95**3
+    partial = (exit_value, exit_value, exit_value - 0.02, 13.0)  # the third: near it, below
+    for seed, value in enumerate(partial):
+        make_run(
+            tmp_path, f"p{seed}", ROCK, "copos", "partial", seed,
+            returns=np.full(50, 1.0), discounted=np.full(50, value),
+        )  # fmt: skip
+    text = build_report([tmp_path], tmp_path / "out", n_boot=50).read_text()
+    share, value = two_point_reading(9.95, 0.28, 50, exit_value)
+    side, p = escape_count_p(1, 4, share)
+    assert side == "as few" and 1 < 4 * share
+    assert (
+        f"| COPOS partial | 1 of 4 | {share:.2f} | {value:.2f} | {4 * share:.1f} | {p:.3g} (as few) |"
+        in text
+    )
+    assert "Escaping the trap (leaving East at once, 8.57)" in text
+    # a task without a trap has no such table
+    make_run(tmp_path, "h", "guided_rl/Hopper-POMDP-v0", "copos", "partial", 0, returns=np.full(50, 900.0))
+    text = build_report([tmp_path / "h"], tmp_path / "out2", n_boot=50).read_text()
+    assert "Escaping the trap" not in text
 
 
 def test_reference_values_follow_the_runs_rocksample_layout(tmp_path):

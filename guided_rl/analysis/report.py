@@ -24,6 +24,7 @@ from guided_rl.analysis.runs import (
 )
 from guided_rl.analysis.stats import (
     N_BOOT,
+    escape_count_p,
     holm,
     mann_whitney_p,
     mean_se,
@@ -32,6 +33,7 @@ from guided_rl.analysis.stats import (
     stratified_iqm,
     stratified_probability_of_improvement,
     thesis_comparison,
+    two_point_reading,
     welch_test,
 )
 from guided_rl.analysis.summary import (
@@ -582,6 +584,72 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
         lines.append(
             f"| {row.algorithm} {row.observability} | {_num(row.mean)} | {gaps} | "
             f"{'; '.join(at) or 'none'} |"
+        )
+    lines.append("")
+    trap = _trap_of(task)
+    if trap in references:
+        lines += _escape_section(trap, references[trap], ours, runs)
+    return lines
+
+
+def _trap_of(task: str) -> str | None:
+    """The label of the task's trap (:attr:`guided_rl.envs.registry.Task.trap`), by report name."""
+    for spec in TASKS.values():
+        if spec.report_name == task and spec.trap is not None:
+            return spec.trap
+    return None
+
+
+def escape_rows(trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame) -> list[dict]:
+    """Per cell of ``cells`` (table rows with seeds): how many seeds ended above the trap (by
+    more than :data:`AT_REFERENCE`), the thesis's cell read as a two-point mixture of the trap
+    and escaping runs (:func:`~guided_rl.analysis.stats.two_point_reading`), and how likely
+    our count is under that share (:func:`~guided_rl.analysis.stats.escape_count_p`)."""
+    out = []
+    for row in cells.itertuples():
+        cell = runs[
+            (runs["algorithm"] == row.algorithm) & (runs["observability"] == row.observability)
+        ]
+        last40 = cell["last40"].dropna().to_numpy(float)
+        escaped = int(np.sum(last40 > trap_value + AT_REFERENCE))
+        share, value = two_point_reading(
+            row.thesis_mean, row.thesis_se, int(row.thesis_seeds), trap_value
+        )
+        side, p = escape_count_p(escaped, len(last40), share)
+        out.append(
+            dict(
+                algorithm=row.algorithm, observability=row.observability, seeds=len(last40),
+                escaped=escaped, thesis_share=share, thesis_escape_value=value,
+                expected=len(last40) * share, side=side, p=p,
+            )
+        )  # fmt: skip
+    return out
+
+
+def _escape_section(
+    label: str, trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame
+) -> list[str]:
+    rows = [r for r in escape_rows(trap_value, cells, runs) if np.isfinite(r["thesis_share"])]
+    if not rows:
+        return []
+    lines = [
+        f"Escaping the trap ({label}, {_num(trap_value)}): the seeds whose last-{LAST_N} mean "
+        f"ended above it, against the thesis's cell read as a mixture of runs at the trap and "
+        "escaping runs all at one value, the reading its mean and seed spread give "
+        "(docs/report.md): the share of its runs that escaped and their value, the seeds of "
+        "ours that share predicts, and the exact binomial probability of a count as far from "
+        "it as ours (one-sided).",
+        "",
+        "| Cell | escaped (ours) | thesis: share escaping | thesis: their value "
+        "| expected of ours | P(count) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        p = "—" if not np.isfinite(r["p"]) else f"{r['p']:.3g} ({r['side']})"
+        value = dash(r["thesis_escape_value"], ".2f")
+        lines.append(
+            f"| {r['algorithm']} {r['observability']} | {r['escaped']} of {r['seeds']} | "
+            f"{r['thesis_share']:.2f} | {value} | {r['expected']:.1f} | {p} |"
         )
     lines.append("")
     return lines

@@ -257,6 +257,36 @@ def thesis_comparison(
     }
 
 
+def two_point_reading(mean: float, se: float, n: int, trap: float) -> tuple[float, float]:
+    """A published cell (mean ± SE over ``n`` seeds) read as a mixture of runs that settled at
+    ``trap`` and runs that all reached one value ``v``: ``(share, v)``, the share of runs that
+    escaped the trap and their value, from the cell's mean and its seed standard deviation
+    ``sd = se·√n``. With ``d = mean − trap`` the mixture's mean is ``trap + share·(v − trap)``
+    and its variance ``share·(1 − share)·(v − trap)²``, so ``share = d² / (d² + sd²)`` and
+    ``v = trap + d / share``. A model, not a measurement: it is the least spread-out reading
+    (every escaping run at one value); ``(0, nan)`` where the mean is not above the trap, NaN
+    where an input is missing."""
+    if not all(np.isfinite((mean, se, trap))) or not n:
+        return float("nan"), float("nan")
+    gap = mean - trap
+    if gap <= 0:
+        return 0.0, float("nan")
+    sd2 = se**2 * n
+    share = gap**2 / (gap**2 + sd2)
+    return float(share), float(trap + gap / share)
+
+
+def escape_count_p(escaped: int, seeds: int, share: float) -> tuple[str, float]:
+    """How surprising ``escaped`` of ``seeds`` runs are if each escapes with ``share``:
+    ``("as few", P(X ≤ escaped))`` when fewer than ``seeds·share`` escaped, else
+    ``("as many", P(X ≥ escaped))``, X ~ Binomial(seeds, share) (one-sided, exact)."""
+    if not np.isfinite(share) or seeds <= 0:
+        return "", float("nan")
+    if escaped < seeds * share:
+        return "as few", float(sps.binom.cdf(escaped, seeds, share))
+    return "as many", float(sps.binom.sf(escaped - 1, seeds, share))
+
+
 def minmax_normalise(values: np.ndarray, low: float, high: float) -> np.ndarray:
     """``(values - low) / (high - low)``; 0.5 everywhere when ``high == low``."""
     values = np.asarray(values, dtype=float)

@@ -60,6 +60,11 @@ class Task:
     """Reference values of the reported metric that reports set our cells against (label ->
     value), computed when asked for the runs' ``env_kwargs`` (a value that depends on an option,
     RockSample's layout, follows it); ``None``: none known."""
+    trap: str | None = None
+    """The label of a reference value that is a policy runs settle at and rarely leave
+    (RockSample's exit policy): reports count the seeds of each cell that ended above it and
+    test that count against the thesis's cell (:func:`guided_rl.analysis.stats.two_point_reading`);
+    ``None``: no such policy."""
 
     def registration(self) -> dict[str, Any]:
         """Keywords of ``gymnasium.register`` for this task."""
@@ -79,6 +84,9 @@ _ROCKSAMPLE = TaskDefaults(5000, metric="discounted_return")
 _ROCKSAMPLE_POMDP_LITERATURE = {(4, 4): 18.0}
 
 
+# The policy that ends most RockSample runs: walk East off the grid at once, never sampling.
+ROCKSAMPLE_EXIT = "leaving East at once"
+
 # The options that move RockSample's reference values: another layout has another optimum, and
 # the literature's POMDP value is known for the classic layout only.
 _ROCKSAMPLE_LAYOUT_OPTIONS = ("rock_positions", "start", "distance", "layout_seed")
@@ -90,7 +98,7 @@ def _rocksample_references(n: int, k: int) -> Callable[[dict[str, Any]], dict[st
 
         layout = {key: options[key] for key in _ROCKSAMPLE_LAYOUT_OPTIONS if key in options}
         env = RockSampleEnv(n=n, k=k, **layout)
-        values = {"leaving East at once": env.exit_value()}
+        values = {ROCKSAMPLE_EXIT: env.exit_value()}
         pomdp = _ROCKSAMPLE_POMDP_LITERATURE.get((n, k))
         if pomdp is not None and not layout:
             values["best POMDP solutions (literature, about)"] = pomdp
@@ -114,6 +122,7 @@ TASKS: dict[str, Task] = {
             "RockSample(4,4)",
             {"n": 4, "k": 4},
             _rocksample_references(4, 4),
+            trap=ROCKSAMPLE_EXIT,
         ),
         Task(
             "guided_rl/RockSample-5-7-v0",
@@ -123,6 +132,7 @@ TASKS: dict[str, Task] = {
             "RockSample(5,7)",
             {"n": 5, "k": 7},
             _rocksample_references(5, 7),
+            trap=ROCKSAMPLE_EXIT,
         ),
         Task(
             "guided_rl/RockSample-v0",
