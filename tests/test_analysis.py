@@ -546,10 +546,14 @@ def test_report_tests_each_cells_escapes_from_the_trap_against_the_thesis(tmp_pa
         in text
     )
     assert "Escaping the trap (leaving East at once, 8.57)" in text
+    row = pd.read_csv(tmp_path / "out" / "escapes.csv").set_index("algorithm").loc["COPOS"]
+    assert (row["seeds"], row["escaped"], row["side"]) == (4, 1, "as few")
+    assert (row["thesis_share"], row["p"]) == (pytest.approx(share), pytest.approx(p))
     # a task without a trap has no such table
     make_run(tmp_path, "h", "guided_rl/Hopper-POMDP-v0", "copos", "partial", 0, returns=np.full(50, 900.0))
     text = build_report([tmp_path / "h"], tmp_path / "out2", n_boot=50).read_text()
     assert "Escaping the trap" not in text
+    assert not (tmp_path / "out2" / "escapes.csv").exists()
 
 
 def test_reference_values_follow_the_runs_rocksample_layout(tmp_path):

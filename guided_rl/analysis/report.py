@@ -443,7 +443,12 @@ def _thesis_cell(row) -> str:
 
 
 def _task_section(
-    task: str, table: pd.DataFrame, runs: pd.DataFrame, figures: dict[str, list[Path]], out: Path
+    task: str,
+    table: pd.DataFrame,
+    runs: pd.DataFrame,
+    figures: dict[str, list[Path]],
+    out: Path,
+    escapes: pd.DataFrame,
 ) -> list[str]:
     rows = table[table["task"] == task]
     task_runs = runs[runs["task"] == task]
@@ -471,7 +476,7 @@ def _task_section(
     lines.append("")
     lines += _against_thesis_section(rows)
     lines += _privileged_last40_section(task_runs)
-    lines += _references_section(task, rows, task_runs)
+    lines += _references_section(task, rows, task_runs, escapes)
     if task in figures:
         png, pdf = (Path(os.path.relpath(p, out)).as_posix() for p in figures[task])
         lines.append(f"![{task}: learning curve and entropy]({png})")
@@ -548,20 +553,22 @@ def task_references(task: str, env_kwargs: dict | None = None) -> dict[str, floa
 AT_REFERENCE = 1e-3
 
 
-def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> list[str]:
+def _references_section(
+    task: str, rows: pd.DataFrame, runs: pd.DataFrame, escapes: pd.DataFrame
+) -> list[str]:
     """Our cells against the task's reference values: each cell's mean minus each value, and
     how many of the cell's seeds ended at a value (a run that settled on that policy)."""
     ours = rows[rows["n_seeds"] > 0]
     if _references_of(task) is None or ours.empty:
         return []
-    options = sorted(set(runs["env_kwargs"]))
-    if len(options) > 1:
+    references = _runs_references(task, runs)
+    if references is None:
+        options = sorted(set(runs["env_kwargs"]))
         return [
             f"Reference values: not given, the runs of {task} differ in their task options "
             f"({'; '.join(options)}).",
             "",
         ]
-    references = task_references(task, json.loads(options[0]))
     listed = "; ".join(f"{label} {_num(value)}" for label, value in references.items())
     lines = [
         f"Reference values: {listed}. Our cells' distance to each (mean minus value), and the "
@@ -588,8 +595,15 @@ def _references_section(task: str, rows: pd.DataFrame, runs: pd.DataFrame) -> li
     lines.append("")
     trap = _trap_of(task)
     if trap in references:
-        lines += _escape_section(trap, references[trap], ours, runs)
+        lines += _escape_section(trap, references[trap], escapes[escapes["task"] == task])
     return lines
+
+
+def _runs_references(task: str, runs: pd.DataFrame) -> dict[str, float] | None:
+    """The task's reference values for its runs' task options; ``None`` where the runs of the
+    task differ in them (another layout has other values)."""
+    options = sorted(set(runs["env_kwargs"]))
+    return task_references(task, json.loads(options[0])) if len(options) == 1 else None
 
 
 def _trap_of(task: str) -> str | None:
@@ -600,11 +614,33 @@ def _trap_of(task: str) -> str | None:
     return None
 
 
-def escape_rows(trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame) -> list[dict]:
-    """Per cell of ``cells`` (table rows with seeds): how many seeds ended above the trap (by
-    more than :data:`AT_REFERENCE`), the thesis's cell read as a two-point mixture of the trap
-    and escaping runs (:func:`~guided_rl.analysis.stats.two_point_reading`), and how likely
-    our count is under that share (:func:`~guided_rl.analysis.stats.escape_count_p`)."""
+ESCAPE_COLUMNS = [
+    "task", "algorithm", "observability", "seeds", "escaped", "thesis_share",
+    "thesis_escape_value", "expected", "side", "p",
+]  # fmt: skip
+
+
+def escapes_frame(table: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """``escapes.csv``: per cell of a task with a trap (:attr:`~guided_rl.envs.registry.Task.trap`)
+    and a thesis cell, how many seeds ended above the trap (by more than :data:`AT_REFERENCE`),
+    the thesis's cell read as a two-point mixture of the trap and escaping runs
+    (:func:`~guided_rl.analysis.stats.two_point_reading`: ``thesis_share`` escaping, at
+    ``thesis_escape_value``), the count that share predicts and how likely ours is under it
+    (:func:`~guided_rl.analysis.stats.escape_count_p`: ``side`` "as few" or "as many", ``p``).
+    Tasks whose runs differ in their task options are left out (their trap differs)."""
+    out = []
+    for task in sorted(runs["task"].unique()):
+        trap, task_runs = _trap_of(task), runs[runs["task"] == task]
+        references = _runs_references(task, task_runs) if trap else None
+        if not references or trap not in references:
+            continue
+        cells = table[(table["task"] == task) & (table["n_seeds"] > 0)]
+        cells = cells[cells["thesis_mean"].notna()]
+        out += [dict(task=task, **r) for r in _escape_rows(references[trap], cells, task_runs)]
+    return pd.DataFrame(out, columns=ESCAPE_COLUMNS)
+
+
+def _escape_rows(trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame) -> list[dict]:
     out = []
     for row in cells.itertuples():
         cell = runs[
@@ -626,10 +662,8 @@ def escape_rows(trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame) -> l
     return out
 
 
-def _escape_section(
-    label: str, trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame
-) -> list[str]:
-    rows = [r for r in escape_rows(trap_value, cells, runs) if np.isfinite(r["thesis_share"])]
+def _escape_section(label: str, trap_value: float, escapes: pd.DataFrame) -> list[str]:
+    rows = [r for r in escapes.to_dict("records") if np.isfinite(r["thesis_share"])]
     if not rows:
         return []
     lines = [
@@ -960,6 +994,9 @@ def build_report(
     between = between_methods_frame(runset)
     if len(between):
         between.to_csv(out / "between_methods.csv", index=False)
+    escapes = escapes_frame(table, runset.runs)
+    if len(escapes):
+        escapes.to_csv(out / "escapes.csv", index=False)
 
     runs = runset.runs
     n_unfinished = int((~runs["finished"]).sum())
@@ -984,11 +1021,12 @@ def build_report(
         "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv)"
         + (", [against_partial.csv](against_partial.csv)" if len(against) else "")
         + (", [between_methods.csv](between_methods.csv)" if len(between) else "")
+        + (", [escapes.csv](escapes.csv)" if len(escapes) else "")
         + ".",
         "",
     ]
     for task in sorted(runs["task"].unique()):
-        lines += _task_section(task, table, runs, figures, out)
+        lines += _task_section(task, table, runs, figures, out, escapes)
     lines += _aggregate_section(aggregate, runs, against, between)
     lines += _runs_section(runs, listed)
     if runset.excluded:
