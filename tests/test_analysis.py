@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import pytest
 from scipy import stats as sps
 
 from guided_rl.analysis import build_report, find_runs, load_runs
+from guided_rl.analysis import stats as stats_module
 from guided_rl.analysis.runs import (
     last_n_series,
     load_thesis_results,
@@ -352,9 +354,33 @@ def test_mann_whitney_and_holm():
     x, y = [1.0, 4.0, 6.0, 9.0], [2.0, 3.0, 5.0]
     want = sps.mannwhitneyu(x, y, alternative="two-sided", method="exact").pvalue
     assert mann_whitney_p(x, y) == pytest.approx(want)
-    tied = [8.57, 8.57, 13.0], [8.57, 8.57, 8.57]  # exit-policy seeds tie
-    want = sps.mannwhitneyu(*tied, alternative="two-sided", method="asymptotic").pvalue
-    assert mann_whitney_p(*tied) == pytest.approx(want) and want < 1
+    # Exit-policy seeds tie: the p is that of the permutations given the ties, not the normal
+    # approximation. 4 escaping seeds of 10 against 10 at the exit value: U is at its largest
+    # only when all four escapes fall on one side, P = 2 · C(10, 4) / C(20, 4) = 0.0867
+    # (the normal approximation says 0.035).
+    exit_value = 10 * 0.95**3
+    guided, partial = [exit_value] * 6 + [13.7, 14.9, 11.2, 10.3], [exit_value] * 10
+    assert mann_whitney_p(guided, partial) == pytest.approx(2 * math.comb(10, 4) / math.comb(20, 4))
+    normal = sps.mannwhitneyu(guided, partial, method="asymptotic").pvalue
+    assert normal < 0.05 < mann_whitney_p(guided, partial)
+    # 1 escape of 3 against 3: a third of the splits put it on the first side, and one side
+    # or the other is as extreme: 2 · C(5, 2) / C(6, 3) = 1
+    assert mann_whitney_p([8.57, 8.57, 13.0], [8.57, 8.57, 8.57]) == pytest.approx(1.0)
+    # too many splits to enumerate (20 against 20): random splits from a fixed seed, close to
+    # the exact 2 · C(20, 8) / C(40, 8)
+    many = [exit_value] * 12 + [13.0] * 8, [exit_value] * 20
+    assert math.comb(40, 20) > stats_module.EXACT_SPLITS
+    exact = 2 * math.comb(20, 8) / math.comb(40, 8)
+    assert mann_whitney_p(*many) == pytest.approx(exact, abs=3e-3)
+    assert mann_whitney_p(*many) == mann_whitney_p(*many)  # the same seed, the same p
+    # the same convention as SciPy's permutation test (2 · the smaller tail, capped at 1), on
+    # small tied samples; and one seed on a side, which SciPy's refuses: 2 · 1/4
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x, y = (rng.integers(0, 4, size=rng.integers(2, 8)).astype(float) for _ in range(2))
+        scipy = sps.mannwhitneyu(x, y, method=sps.PermutationMethod(n_resamples=10**6)).pvalue
+        assert mann_whitney_p(x, y) == pytest.approx(scipy)
+    assert mann_whitney_p([13.0], [exit_value] * 3) == pytest.approx(0.5)
     assert mann_whitney_p([8.57] * 3, [8.57] * 4) == 1.0  # nothing tells them apart
     assert np.isnan(mann_whitney_p([], [1.0]))
     # Holm: sorted 0.01, 0.03, 0.04 -> 3 * 0.01, max(0.03, 2 * 0.03), max(0.06, 0.04)

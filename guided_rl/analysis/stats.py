@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -158,12 +160,22 @@ def probability_of_improvement(
     return float(((diff > 0) + 0.5 * (diff == 0)).mean())
 
 
+# With tied values the Mann-Whitney test enumerates every split of the pooled values up to this
+# many (a few seconds), and draws this many random splits beyond.
+EXACT_SPLITS = 200_000
+PERMUTATIONS = 50_000
+
+
 def mann_whitney_p(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndarray) -> float:
     """Two-sided p-value of the Mann-Whitney U test of ``x`` against ``y`` (finite values).
 
-    Exact when no value ties, else SciPy's normal approximation with the tie correction; 1.0
-    when every value is the same (nothing tells the samples apart); NaN when a side is empty.
-    With 5 seeds against 5 the smallest possible p is 2/252 = 0.0079.
+    Exact when no value ties (SciPy's exact distribution of U). With ties, the permutation
+    distribution of U given the ties: over every split of the pooled values when there are at
+    most :data:`EXACT_SPLITS` (10 seeds against 10: 184,756), else over :data:`PERMUTATIONS`
+    random splits drawn from a fixed seed. Not the normal approximation:
+    with RockSample's exit-policy seeds (16 of 20 tied) it gives 0.035 where the exact p is
+    0.087. 1.0 when every value is the same (nothing tells the samples apart); NaN when a side
+    is empty. With 5 seeds against 5 the smallest possible p is 2/252 = 0.0079.
     """
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -173,9 +185,32 @@ def mann_whitney_p(x: Sequence[float] | np.ndarray, y: Sequence[float] | np.ndar
     both = np.concatenate([x, y])
     if np.all(both == both[0]):
         return 1.0
-    ties = np.unique(both).size < both.size
-    method = "asymptotic" if ties else "exact"
-    return float(sps.mannwhitneyu(x, y, alternative="two-sided", method=method).pvalue)
+    if np.unique(both).size == both.size:
+        return float(sps.mannwhitneyu(x, y, alternative="two-sided", method="exact").pvalue)
+    return _permutation_mann_whitney_p(both, x.size)
+
+
+def _permutation_mann_whitney_p(both: np.ndarray, n: int) -> float:
+    """Two-sided p of the rank sum of the first ``n`` of ``both`` over the splits of ``both``
+    into ``n`` and the rest (every split, or :data:`PERMUTATIONS` drawn from seed 0, counting
+    the observed one as SciPy's ``permutation_test`` does): ``2·min(P(R ≥ r), P(R ≤ r))``,
+    capped at 1. Ranks are averaged over ties and doubled, so that they are integers."""
+    ranks = np.rint(2 * sps.rankdata(both)).astype(np.int64)
+    observed = ranks[:n].sum()
+    total = math.comb(both.size, n)
+    if total <= EXACT_SPLITS:
+        chosen = np.fromiter(
+            itertools.chain.from_iterable(itertools.combinations(range(both.size), n)),
+            dtype=np.int64,
+            count=total * n,
+        ).reshape(total, n)
+        sums, extra = ranks[chosen].sum(axis=1), 0
+    else:
+        draws = np.random.default_rng(0).random((PERMUTATIONS, both.size))
+        sums, extra = ranks[np.argsort(draws, axis=1)[:, :n]].sum(axis=1), 1
+    greater = (np.sum(sums >= observed) + extra) / (sums.size + extra)
+    less = (np.sum(sums <= observed) + extra) / (sums.size + extra)
+    return float(min(1.0, 2 * min(greater, less)))
 
 
 def holm(pvalues: Sequence[float] | np.ndarray) -> np.ndarray:
