@@ -292,6 +292,12 @@ def test_last_n_helpers():
     assert curve[-1] == pytest.approx(np.mean(values[-40:]))
     mean, se, n = mean_se([1.0, 2.0, 3.0, np.nan])
     assert (mean, n) == (2.0, 3) and se == pytest.approx(1 / np.sqrt(3))
+    # ten exit-policy seeds: exactly their value and no spread (np.std says 5.9e-16), so
+    # the verdict against the thesis can say that our seeds are all equal
+    exit_value = 10 * 0.95**3
+    assert np.std([exit_value] * 10, ddof=1) > 0
+    assert mean_se([exit_value] * 10) == (exit_value, 0.0, 10)
+    assert np.isnan(mean_se([exit_value])[1])
 
 
 # --------------------------------------------------------------------------- statistics

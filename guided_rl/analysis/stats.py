@@ -52,13 +52,17 @@ def last_n_mean(values: Sequence[float] | np.ndarray, n: int = 40) -> float:
 def mean_se(values: Sequence[float] | np.ndarray) -> tuple[float, float, int]:
     """``(mean, standard error, n)`` of the finite ``values``; SE = std(ddof=1) / sqrt(n).
 
-    The SE is NaN for fewer than two values; the mean is NaN for none.
+    The SE is NaN for fewer than two values; the mean is NaN for none. Values that are all
+    the same have exactly that mean and SE 0 (summing ten copies of 8.57375 and dividing
+    leaves a rounding error of 1e-15 that the SE would report as a spread).
     """
     x = np.asarray(values, dtype=float)
     x = x[np.isfinite(x)]
     n = int(x.size)
     if n == 0:
         return float("nan"), float("nan"), 0
+    if np.all(x == x[0]):
+        return float(x[0]), 0.0 if n > 1 else float("nan"), n
     se = float(x.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
     return float(x.mean()), se, n
 
