@@ -296,15 +296,16 @@ class DAgger(OnPolicyAlgorithm):
                 chunks.append(self.policy.extract_features(obs, extractor))
         return th.cat(chunks)
 
-    def _minibatch_distribution(self, idx: np.ndarray, features: th.Tensor | None):
-        """π(·|rows ``idx``) of the student, from precomputed features where there are some."""
+    def _minibatch_distribution(self, idx: th.Tensor, features: th.Tensor | None):
+        """π(·|dataset rows ``idx``, on the model's device) of the student, from precomputed
+        features where there are some."""
         if features is None:
             data = self.replay_buffer
             width = self.observation_space.shape[0] - self.actor_size
             pad = np.zeros((len(idx), width), np.float32)
-            obs = np.concatenate([data.observations[idx], pad], 1)
+            obs = np.concatenate([data.observations[idx.cpu().numpy()], pad], 1)
             return self.policy.get_distribution(th.as_tensor(obs, device=self.device))
-        rows = th.index_select(features, 0, th.as_tensor(idx, device=features.device))
+        rows = th.index_select(features, 0, idx)  # faster than features[idx]
         latent = self.policy.mlp_extractor.forward_actor(rows)
         return self.policy._get_action_dist_from_latent(latent)
 
@@ -332,10 +333,9 @@ class DAgger(OnPolicyAlgorithm):
         for _ in range(self.n_epochs):
             order = np.random.permutation(n)
             for start in range(0, n, self.batch_size):
-                idx = order[start : start + self.batch_size]
+                idx = th.as_tensor(order[start : start + self.batch_size], device=self.device)
                 distribution = self._minibatch_distribution(idx, features)
-                taught = th.index_select(labels, 0, th.as_tensor(idx, device=labels.device))
-                loss = -distribution.log_prob(taught).mean()
+                loss = -distribution.log_prob(th.index_select(labels, 0, idx)).mean()
                 self.policy.optimizer.zero_grad()
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)

@@ -533,12 +533,24 @@ def _privileged_last40_section(runs: pd.DataFrame) -> list[str]:
     return [*lines, ""] if lines else []
 
 
+def _registry_field(task: str, name: str):
+    """The registry's ``name`` field of a task by its report name (the first entry of that
+    name that sets it), ``None`` if none does."""
+    for spec in TASKS.values():
+        if spec.report_name == task and getattr(spec, name) is not None:
+            return getattr(spec, name)
+    return None
+
+
 def _references_of(task: str):
     """The registry's reference function of a task by its report name, ``None`` if none."""
-    for spec in TASKS.values():
-        if spec.report_name == task and spec.references is not None:
-            return spec.references
-    return None
+    return _registry_field(task, "references")
+
+
+def _cell_last40(runs: pd.DataFrame, algorithm: str, observability: str) -> np.ndarray:
+    """The last-40 scores of one cell's runs."""
+    cell = runs[(runs["algorithm"] == algorithm) & (runs["observability"] == observability)]
+    return cell["last40"].dropna().to_numpy(float)
 
 
 def task_references(task: str, env_kwargs: dict | None = None) -> dict[str, float]:
@@ -579,10 +591,7 @@ def _references_section(
     lines.append("|" + "---|" * (3 + len(references)))
     for row in ours.itertuples():
         gaps = " | ".join(f"{row.mean - value:+.2f}" for value in references.values())
-        cell = runs[
-            (runs["algorithm"] == row.algorithm) & (runs["observability"] == row.observability)
-        ]
-        last40 = cell["last40"].dropna().to_numpy(float)
+        last40 = _cell_last40(runs, row.algorithm, row.observability)
         counts = {
             label: int(np.sum(np.abs(last40 - value) <= AT_REFERENCE))
             for label, value in references.items()
@@ -608,10 +617,7 @@ def _runs_references(task: str, runs: pd.DataFrame) -> dict[str, float] | None:
 
 def _trap_of(task: str) -> str | None:
     """The label of the task's trap (:attr:`guided_rl.envs.registry.Task.trap`), by report name."""
-    for spec in TASKS.values():
-        if spec.report_name == task and spec.trap is not None:
-            return spec.trap
-    return None
+    return _registry_field(task, "trap")
 
 
 ESCAPE_COLUMNS = [
@@ -643,10 +649,7 @@ def escapes_frame(table: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
 def _escape_rows(trap_value: float, cells: pd.DataFrame, runs: pd.DataFrame) -> list[dict]:
     out = []
     for row in cells.itertuples():
-        cell = runs[
-            (runs["algorithm"] == row.algorithm) & (runs["observability"] == row.observability)
-        ]
-        last40 = cell["last40"].dropna().to_numpy(float)
+        last40 = _cell_last40(runs, row.algorithm, row.observability)
         escaped = int(np.sum(last40 > trap_value + AT_REFERENCE))
         share, value = two_point_reading(
             row.thesis_mean, row.thesis_se, int(row.thesis_seeds), trap_value
