@@ -32,7 +32,8 @@ RUNS = {
     "on-policy": ["--algo", "trpo", "--regime", "guided", *ON_POLICY],
     # an asymmetric critic's part of the observation is rendered from the history's state
     "guided-asymmetric": ["--algo", "copos", "--regime", "guided-asymmetric", *ON_POLICY],
-    # the LSTM's memory at the checkpoint must come back with the model
+    # the LSTM's memory at the checkpoint must come back with the model: its checkpoints (400,
+    # 800) fall inside episodes (asserted below), where the memory is in flight
     "recurrent": [
         "--task",
         "guided_rl/RockSample-4-4-v0",
@@ -49,7 +50,7 @@ RUNS = {
         "--set",
         "n_epochs=2",
         "--checkpoint-interval",
-        "300",
+        "400",
         "--eval-interval",
         "600",
         "--eval-episodes",
@@ -144,6 +145,10 @@ def check_kill_and_resume(tmp_path, argv, kind, part=""):
     result = subprocess.run(grl(argv, killed), check=True, capture_output=True, text=True)
     summary = json.loads((killed / part / "summary.json").read_text())
     assert summary["resumed_from_step"] > 0, result.stdout
+    if kind == "recurrent":
+        rows = (reference / "episodes.csv").read_text().split()[1:]
+        ends = {int(row.split(",")[0]) for row in rows}  # the steps at which episodes ended
+        assert summary["resumed_from_step"] not in ends, "resumed between episodes: no memory"
     for folder in {part, ""}:
         for name in LOGS:
             theirs, mine = reference / folder / name, killed / folder / name

@@ -292,6 +292,8 @@ class Checkpointer(BaseCallback):
             if replay is None
             else pickle.dumps(replay, pickle.HIGHEST_PROTOCOL),
             "envs": [env_state(env) for env in self.training_env.envs],
+            # a recurrent policy's memory in each env's episode: SB3's save leaves it out
+            "lstm_states": copy.deepcopy(getattr(model, "_last_lstm_states", None)),
             "rng": rng_state(model),
             "callbacks": callbacks,
             "rows": rows,

@@ -658,6 +658,8 @@ def _resume(model, venv, checkpoint, out: Path, logger, evaluation, checkpointer
     )
     if checkpoint["replay_buffer"] is not None:
         model.replay_buffer = pickle.loads(checkpoint["replay_buffer"])
+    if checkpoint.get("lstm_states") is not None:  # mid-episode memory (checkpoint.py's save)
+        model._last_lstm_states = checkpoint["lstm_states"]
     if len(checkpoint["envs"]) != venv.num_envs:
         raise ValueError(
             f"checkpoint has {len(checkpoint['envs'])} envs, the config {venv.num_envs}"
