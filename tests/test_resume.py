@@ -30,6 +30,30 @@ ON_POLICY = [
 ]
 RUNS = {
     "on-policy": ["--algo", "trpo", "--regime", "guided", *ON_POLICY],
+    # ppo2's reward scaling keeps running sums of the discounted return inside episodes
+    # (dense rewards: Hopper's) and its observation filter's statistics
+    "ppo": [
+        "--task",
+        "guided_rl/Hopper-POMDP-v0",
+        "--algo",
+        "ppo",
+        "--regime",
+        "guided",
+        "--steps",
+        "1500",
+        "--set",
+        "n_steps=250",
+        "--set",
+        "batch_size=50",
+        "--set",
+        'policy_kwargs={"net_arch": [16, 16]}',
+        "--checkpoint-interval",
+        "500",
+        "--eval-interval",
+        "1000",
+        "--eval-episodes",
+        "1",
+    ],
     # an asymmetric critic's part of the observation is rendered from the history's state
     "guided-asymmetric": ["--algo", "copos", "--regime", "guided-asymmetric", *ON_POLICY],
     # the LSTM's memory at the checkpoint must come back with the model: its checkpoints (400,
