@@ -205,6 +205,13 @@ def test_ray_backend_matches_local_backend_and_stops_on_sigterm(tmp_path):
         subprocess.run([ray_bin, "stop", "--force"], capture_output=True, env=env, timeout=300)
 
 
+def _stopped_output(proc) -> tuple[str, str]:
+    """A failing check's message: the sweep's output, after killing it (it would run on, and
+    ``communicate`` would wait for it)."""
+    proc.kill()
+    return proc.communicate(timeout=60)
+
+
 def _sigterm_stops_the_ray_runs(base, port, env, out):
     """SIGTERM on a Ray sweep stops its running tasks (their folders are released and resume),
     exits non-zero with one line and no traceback, and leaves each run a checkpoint to resume."""
@@ -214,9 +221,9 @@ def _sigterm_stops_the_ray_runs(base, port, env, out):
     cmd = [*long, "--backend", "ray", "--address", f"127.0.0.1:{port}", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     runs = [out / "RockSample-4-4" / r / "seed0" for r in ("trpo-guided", "trpo-partial")]
-    deadline = time.time() + 240
+    deadline = time.time() + 600  # Ray's workers start slowly on a loaded machine
     while not all((r / CHECKPOINT_NAME).exists() for r in runs):
-        assert proc.poll() is None and time.time() < deadline, proc.communicate()
+        assert proc.poll() is None and time.time() < deadline, _stopped_output(proc)
         time.sleep(0.5)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=180)
