@@ -368,8 +368,9 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
         "",
         (
             "A method's finished seeds against the same algorithm's partial seeds on one task: "
-            "the means, P(X > Y), the two-sided Mann-Whitney U test (exact without ties, else "
-            "the normal approximation), its p Holm-adjusted over all "
+            "the means, P(X > Y), the two-sided Mann-Whitney U test (exact; with tied scores "
+            "the exact permutation test given the ties, docs/report.md), its p Holm-adjusted "
+            "over all "
             f"{len(table)} comparison(s) of this table, and Welch's t-test. Verdict: the "
             "adjusted p below 0.05. With 5 seeds against 5 the smallest Mann-Whitney p is "
             "2/252 = 0.008; with 3 against 3, 0.1: fewer seeds can never be significant."
