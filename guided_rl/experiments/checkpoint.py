@@ -195,6 +195,26 @@ def restore_rng_state(model, state: dict[str, Any]) -> None:
     model.action_space.np_random.bit_generator.state = copy.deepcopy(state["action_space"])
 
 
+# ---------------------------------------------------------------------- model state SB3 leaves out
+# Attributes that ``model.save`` excludes but a resumed run needs: a recurrent policy's memory
+# in each env's current episode (sb3-contrib's RecurrentPPO excludes ``_last_lstm_states``).
+UNSAVED_MODEL_STATE = ("_last_lstm_states",)
+
+
+def unsaved_model_state(model) -> dict[str, Any]:
+    """The model's :data:`UNSAVED_MODEL_STATE` attributes that it has (set and not ``None``)."""
+    return {
+        name: getattr(model, name)
+        for name in UNSAVED_MODEL_STATE
+        if getattr(model, name, None) is not None
+    }
+
+
+def restore_unsaved_model_state(model, state: dict[str, Any]) -> None:
+    for name, value in state.items():
+        setattr(model, name, value)
+
+
 # ---------------------------------------------------------------------- file format
 def write_checkpoint(path: Path, payload: dict[str, Any]) -> None:
     """Atomically write ``payload`` (pickled, with a sha256 checksum) to ``path``."""
@@ -292,8 +312,7 @@ class Checkpointer(BaseCallback):
             if replay is None
             else pickle.dumps(replay, pickle.HIGHEST_PROTOCOL),
             "envs": [env_state(env) for env in self.training_env.envs],
-            # a recurrent policy's memory in each env's episode: SB3's save leaves it out
-            "lstm_states": copy.deepcopy(getattr(model, "_last_lstm_states", None)),
+            "unsaved_model_state": unsaved_model_state(model),
             "rng": rng_state(model),
             "callbacks": callbacks,
             "rows": rows,

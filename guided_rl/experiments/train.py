@@ -44,6 +44,7 @@ from guided_rl.experiments.checkpoint import (
     read_checkpoint,
     restore_env_state,
     restore_rng_state,
+    restore_unsaved_model_state,
     truncate_csv,
 )
 from guided_rl.experiments.config import TrainConfig
@@ -658,8 +659,7 @@ def _resume(model, venv, checkpoint, out: Path, logger, evaluation, checkpointer
     )
     if checkpoint["replay_buffer"] is not None:
         model.replay_buffer = pickle.loads(checkpoint["replay_buffer"])
-    if checkpoint.get("lstm_states") is not None:  # mid-episode memory (checkpoint.py's save)
-        model._last_lstm_states = checkpoint["lstm_states"]
+    restore_unsaved_model_state(model, checkpoint.get("unsaved_model_state", {}))
     if len(checkpoint["envs"]) != venv.num_envs:
         raise ValueError(
             f"checkpoint has {len(checkpoint['envs'])} envs, the config {venv.num_envs}"
