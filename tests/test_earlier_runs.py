@@ -126,3 +126,23 @@ def test_the_aggregate_flags_a_comparison_with_another_budget_or_the_full_state(
     assert "P(distill > partial)" in section
     assert "⚠ Hopper COPOS-distill: budget 9000 against partial's 6000" in section
     assert "⚠ Hopper COPOS-distill: the last 40 training episodes of 1 of 2 seeds used the full" in section
+
+
+def test_a_run_through_two_earlier_reports_is_listed_by_the_first_and_keeps_its_trail(tmp_path):
+    build_report([_runs(tmp_path / "first", [0, 1])], tmp_path / "r1", n_boot=20)
+    build_report(
+        [_runs(tmp_path / "second", [2])], tmp_path / "r2", n_boot=20, earlier=[tmp_path / "r1" / "runs.csv"]
+    )
+    build_report(
+        [_runs(tmp_path / "third", [3])], tmp_path / "r3", n_boot=20, earlier=[tmp_path / "r2" / "runs.csv"]
+    )
+    r1, r2 = (str(tmp_path / name / "runs.csv") for name in ("r1", "r2"))
+    paths = pd.read_csv(tmp_path / "r3" / "runs.csv").set_index(["algorithm", "seed"])["path"]
+    # runs.csv keeps every report a run came through, newest first
+    assert paths[("COPOS", 0)] == f"{r2}: {r1}: partial-0"
+    assert paths[("COPOS", 2)] == f"{r2}: partial-2"
+    assert paths[("COPOS", 3)] == "partial-3"
+    # the run table names the report that first listed the folder (the one with its curves)
+    text = (tmp_path / "r3" / "report.md").read_text()
+    assert f"| `{r1}: partial-0` |" in text and f"| `{r2}: partial-2` |" in text
+    assert f"{r2}: {r1}" not in text

@@ -19,6 +19,7 @@ from guided_rl.analysis.runs import (
     LAST_N,
     RunSet,
     add_earlier_runs,
+    earliest_source,
     load_runs,
     load_thesis_results,
 )
@@ -853,8 +854,9 @@ def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
             f"Last-40: the run's mean over its last {LAST_N} training episodes (the table "
             "metric). Evaluation: the last periodic evaluation on the test view (`eval.csv`), "
             "deterministic / stochastic policy. Minutes: wall time, of the last session when the "
-            f"run was resumed. Run folders under `{runs_root(runs).as_posix()}`; also in "
-            "[runs.csv](runs.csv)."
+            f"run was resumed. Run folders under `{runs_root(runs).as_posix()}`; a run of an "
+            "earlier report is named by the report that first listed its folder (runs.csv "
+            "keeps every report it came through); also in [runs.csv](runs.csv)."
         ),
         "",
         "| Run | Algorithm | Observability | Seed | Steps | Episodes | Last-40 | Evaluation "
@@ -875,8 +877,8 @@ def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
         if not pd.isna(r.resumed_from_step):
             minutes += f" (from step {int(r.resumed_from_step)})"
         lines.append(
-            f"| `{r.path}` | {r.algorithm} | {r.observability} | {r.seed} | {steps} | "
-            f"{r.episodes} | {r.last40:.3f} | {evaluation} | {minutes} |"
+            f"| `{earliest_source(r.path)}` | {r.algorithm} | {r.observability} | {r.seed} | "
+            f"{steps} | {r.episodes} | {r.last40:.3f} | {evaluation} | {minutes} |"
         )
     lines.append("")
     dup = runs.groupby(["task", "algorithm", "observability", "seed"]).size()

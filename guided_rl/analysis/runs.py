@@ -608,6 +608,20 @@ def read_runs_csv(path: str | Path, required: tuple[str, ...] = EARLIER_COLUMNS)
     return frame
 
 
+# An earlier run's path is the trail of runs.csv files it came through, newest first, then its
+# folder as the first report named it: "b/runs.csv: a/runs.csv: copos-partial/seed0".
+EARLIER_SEPARATOR = ": "
+
+
+def earliest_source(path: str) -> str:
+    """An earlier run's path shortened to the report that first listed its run folder (the one
+    with its curves) and that folder; a run folder's path is returned as it is."""
+    *files, folder = path.split(EARLIER_SEPARATOR)
+    if not files or not all(f.endswith(".csv") for f in files):
+        return path
+    return f"{files[-1]}{EARLIER_SEPARATOR}{folder}"
+
+
 def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     """``runset`` plus the finished runs of earlier reports' ``runs.csv`` (``earlier`` True):
     run folders stay on the machine that trained them, a report's runs.csv travels. Those runs
@@ -641,7 +655,7 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                                                         "eval_stochastic", "wall_minutes",
                                                         "resumed_from_step")},  # fmt: skip
                     "run": len(runs) + len(rows),
-                    "path": f"{table}: {row.get('path', '')}",
+                    "path": f"{table}{EARLIER_SEPARATOR}{row.get('path', '')}",
                     "earlier": True,
                     "task_id": _task_id(row["task"], setting),
                     "algo": algo,
