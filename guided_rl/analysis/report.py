@@ -922,7 +922,7 @@ def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
     return [
         f"{n} of these runs come from earlier reports ({files}), whose run folders are on "
         "another machine: they are in the tables and statistics with their last-40 scores and "
-        "last evaluations, not in the curves (their paths below name the file).",
+        "last evaluations, not in the curves (the run table names the report that first listed each).",
         "",
     ]
 

@@ -211,6 +211,7 @@ def unsaved_model_state(model) -> dict[str, Any]:
 
 
 def restore_unsaved_model_state(model, state: dict[str, Any]) -> None:
+    """Put back what :func:`unsaved_model_state` took (an older checkpoint's empty dict: nothing)."""
     for name, value in state.items():
         setattr(model, name, value)
 
