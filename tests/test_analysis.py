@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import re
@@ -418,6 +419,33 @@ def test_each_method_is_tested_against_partial_task_by_task(tmp_path):
     assert asym["welch_p"] == pytest.approx(welch)
     text = path.read_text()
     assert "| RockSample(4,4) | TRPO | asymmetric | 8.00 (5) | 3.00 (5) | 1.00 | 0.00794 |" in text
+
+
+def test_a_report_of_two_tasks_also_adjusts_each_test_within_its_task(tmp_path):
+    """Two tasks, two methods each: Holm over the table's four comparisons and within each
+    task's two give different p values (and would give different verdicts past six
+    comparisons); a one-task report keeps a single family and no extra columns."""
+    cells = {"partial": 1.0, "asymmetric": 6.0, "guided": 3.5}  # seed s scores value + s
+    for task, prefix in ((ROCK, "Rock"), (HOPPER, "Hopper")):
+        for (regime, value), seed in itertools.product(cells.items(), range(5)):
+            scores = [value + seed] * 40
+            make_run(tmp_path, f"{prefix}{regime}{seed}", task, "copos", regime, seed, scores)
+    path = build_report([tmp_path], tmp_path / "report", n_boot=50)
+    table = pd.read_csv(tmp_path / "report" / "against_partial.csv").set_index(["task", "method"])
+    above = table.loc[("Hopper", "asymmetric")]
+    assert above["holm_p"] == pytest.approx(4 * 2 / 252) and above["verdict"] == "above"
+    guided = table.loc[("Hopper", "guided")]
+    # the larger p of its task's two keeps its value there, and is doubled over four
+    assert guided["task_holm_p"] == pytest.approx(guided["mann_whitney_p"])
+    assert guided["holm_p"] == pytest.approx(2 * guided["mann_whitney_p"])
+    assert above["task_holm_p"] == pytest.approx(2 * 2 / 252) and above["task_verdict"] == "above"
+    text = path.read_text()
+    assert "(Hopper 2, RockSample(4,4) 2 comparisons)" in text
+    assert "| Holm p (task) | verdict (task) |" in text
+    one = build_report([p for p in tmp_path.glob("Rock*")], tmp_path / "one", n_boot=50)
+    assert "Holm p (task)" not in one.read_text()
+    single = pd.read_csv(tmp_path / "one" / "against_partial.csv")
+    assert (single["holm_p"] == single["task_holm_p"]).all()
 
 
 def test_every_two_methods_are_tested_against_each_other_task_by_task(tmp_path):

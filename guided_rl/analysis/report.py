@@ -86,10 +86,12 @@ TABLE_COLUMNS = [
 AGAINST_PARTIAL_COLUMNS = [
     "task", "algorithm", "method", "seeds", "partial_seeds", "mean", "partial_mean",
     "difference", "p_improvement", "mann_whitney_p", "holm_p", "welch_p", "verdict",
+    "task_holm_p", "task_verdict",
 ]  # fmt: skip
 BETWEEN_METHODS_COLUMNS = [
     "task", "algorithm", "method", "other", "seeds", "other_seeds", "mean", "other_mean",
     "difference", "p_improvement", "mann_whitney_p", "holm_p", "welch_p", "verdict",
+    "task_holm_p", "task_verdict",
 ]  # fmt: skip
 
 AGGREGATE_COLUMNS = [
@@ -290,16 +292,26 @@ def _test_row(x: np.ndarray, y: np.ndarray) -> dict:
     }
 
 
+def _verdicts(table: pd.DataFrame, adjusted: pd.Series, alpha: float) -> np.ndarray:
+    """``above`` / ``below`` where the ``adjusted`` p is under ``alpha``, else ``n.s.``."""
+    direction = np.where(table["difference"] > 0, "above", "below")
+    return np.where(adjusted < alpha, direction, "n.s.")
+
+
 def _with_holm(rows: list[dict], columns: list[str], alpha: float) -> pd.DataFrame:
-    """``rows`` as a table whose Mann-Whitney p values are Holm-adjusted over the whole
-    table, with ``verdict`` ``above`` / ``below`` where the adjusted p is under ``alpha``."""
+    """``rows`` as a table whose Mann-Whitney p values are Holm-adjusted twice: over the whole
+    table (``holm_p``, ``verdict``: every question the report asks is one family) and over
+    each task's rows alone (``task_holm_p``, ``task_verdict``: "which method on this task" as
+    its own question, the family of a one-task report). Verdicts are ``above`` / ``below``
+    where the adjusted p is under ``alpha``."""
     table = pd.DataFrame(rows, columns=columns)
     if len(table):
         table["holm_p"] = holm(table["mann_whitney_p"].to_numpy(float))
-        significant = table["holm_p"] < alpha
-        table["verdict"] = np.where(
-            significant, np.where(table["difference"] > 0, "above", "below"), "n.s."
+        table["verdict"] = _verdicts(table, table["holm_p"], alpha)
+        table["task_holm_p"] = table.groupby("task")["mann_whitney_p"].transform(
+            lambda p: holm(p.to_numpy(float))
         )
+        table["task_verdict"] = _verdicts(table, table["task_holm_p"], alpha)
     return table
 
 
@@ -352,18 +364,33 @@ def between_methods_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
     return _with_holm(rows, BETWEEN_METHODS_COLUMNS, alpha)
 
 
-def _test_cells(r) -> str:
+def _test_cells(r, per_task: bool) -> str:
     """The Markdown cells of one test row (:func:`_test_row` with Holm and verdict), from
-    P(X > Y) to the verdict."""
-    return (
+    P(X > Y) to the verdict; ``per_task``: the task family's Holm p and verdict too."""
+    cells = (
         f"{r.p_improvement:.2f} | {dash(r.mann_whitney_p, '.3g')} | {dash(r.holm_p, '.3g')} | "
         f"{dash(r.welch_p, '.3g')} | {r.verdict} |"
     )
+    return cells + (f" {dash(r.task_holm_p, '.3g')} | {r.task_verdict} |" if per_task else "")
+
+
+def _families(table: pd.DataFrame) -> tuple[bool, str, str, str]:
+    """Whether ``table`` spans several tasks (then each test is also adjusted within its
+    task's family), the sentence that says so, and the extra header and rule cells."""
+    if table["task"].nunique() < 2:
+        return False, "", "", ""
+    sizes = ", ".join(f"{task} {n}" for task, n in table["task"].value_counts(sort=False).items())
+    sentence = (
+        " The last two columns adjust within each task instead, the family a one-task report "
+        f"uses ({sizes} comparisons): read them where each task is its own question."
+    )
+    return True, sentence, " Holm p (task) | verdict (task) |", "---|---|"
 
 
 def _against_partial_section(table: pd.DataFrame) -> list[str]:
     if table.empty:
         return []
+    per_task, sentence, header, rule = _families(table)
     lines = [
         "### Each method against partial, task by task",
         "",
@@ -374,17 +401,17 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
             "over all "
             f"{len(table)} comparison(s) of this table, and Welch's t-test. Verdict: the "
             "adjusted p below 0.05. With 5 seeds against 5 the smallest Mann-Whitney p is "
-            "2/252 = 0.008; with 3 against 3, 0.1: fewer seeds can never be significant."
+            "2/252 = 0.008; with 3 against 3, 0.1: fewer seeds can never be significant." + sentence
         ),
         "",
         "| Task | Algorithm | method | mean (seeds) | partial (seeds) | P(X > Y) | "
-        "Mann-Whitney p | Holm p | Welch p | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "Mann-Whitney p | Holm p | Welch p | verdict |" + header,
+        "|---|---|---|---|---|---|---|---|---|---|" + rule,
     ]
     for r in table.itertuples():
         lines.append(
             f"| {r.task} | {r.algorithm} | {r.method} | {_num(r.mean)} ({r.seeds}) | "
-            f"{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r)}"
+            f"{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, per_task)}"
         )
     lines.append("")
     return lines
@@ -393,6 +420,7 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
 def _between_methods_section(table: pd.DataFrame) -> list[str]:
     if table.empty:
         return []
+    per_task, sentence, header, rule = _families(table)
     lines = [
         "### Methods against each other, task by task",
         "",
@@ -402,17 +430,17 @@ def _between_methods_section(table: pd.DataFrame) -> list[str]:
             f"{len(table)} comparison(s) of this table, a family of its own. `above`: the "
             "first method scores higher. With k comparisons and 5 seeds a side the smallest "
             "adjusted p is k x 0.008, so from 7 comparisons on no verdict can be significant "
-            "at 5 seeds: read P(X > Y) and the unadjusted p as description then."
+            "at 5 seeds: read P(X > Y) and the unadjusted p as description then." + sentence
         ),
         "",
         "| Task | Algorithm | method | other | mean (seeds) | other (seeds) | P(X > Y) | "
-        "Mann-Whitney p | Holm p | Welch p | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "Mann-Whitney p | Holm p | Welch p | verdict |" + header,
+        "|---|---|---|---|---|---|---|---|---|---|---|" + rule,
     ]
     for r in table.itertuples():
         lines.append(
             f"| {r.task} | {r.algorithm} | {r.method} | {r.other} | {_num(r.mean)} ({r.seeds}) | "
-            f"{_num(r.other_mean)} ({r.other_seeds}) | {_test_cells(r)}"
+            f"{_num(r.other_mean)} ({r.other_seeds}) | {_test_cells(r, per_task)}"
         )
     lines.append("")
     return lines
