@@ -29,19 +29,10 @@ from stable_baselines3.common.utils import obs_as_tensor
 
 from guided_rl.algos.asymmetric import AsymmetricActorCriticPolicy
 from guided_rl.algos.baselines import RunningObsFilter, update_obs_filters, with_obs_filter
+from guided_rl.algos.optim import with_foreach_adam
 
 # rows of the dataset whose features are computed in one call (a Hopper chunk is about 30 MB)
 _FEATURE_CHUNK = 50_000
-
-
-def _with_foreach_adam(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
-    """SB3's Adam for a policy (ε 1e-5) stepping all parameters in one call: on the CPU the
-    same arithmetic tensor by tensor, bit for bit, without the Python loop over parameters.
-    ``policy_kwargs`` naming an optimizer or its keywords keep theirs."""
-    kwargs = dict(policy_kwargs)
-    if "optimizer_class" not in kwargs:
-        kwargs.setdefault("optimizer_kwargs", {"eps": 1e-5, "foreach": True})
-    return kwargs
 
 
 class DemonstrationSet:
@@ -147,7 +138,7 @@ class DAgger(OnPolicyAlgorithm):
             max_grad_norm=10.0,
             use_sde=False,
             sde_sample_freq=-1,
-            policy_kwargs=_with_foreach_adam(
+            policy_kwargs=with_foreach_adam(
                 with_obs_filter(policy_kwargs, clip=5.0, var_floor=1e-2, count0=1e-2)
             ),
             seed=seed,
