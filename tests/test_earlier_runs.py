@@ -55,8 +55,10 @@ def test_earlier_runs_are_refused_for_a_seed_twice_or_another_setting(tmp_path, 
     build_report([first], tmp_path / "report-first", n_boot=20)
     earlier = str(tmp_path / "report-first" / "runs.csv")
 
+    # another run of seed 0 (another score) beside the earlier report's seed 0: refused
+    again = _runs(tmp_path / "again", [0], offset=1.0)
     out = tmp_path / "twice"
-    assert main(["report", str(first), "--earlier", earlier, "--out", str(out)]) == 2
+    assert main(["report", str(again), "--earlier", earlier, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "Hopper COPOS partial: seed 0 is in" in err[0] and earlier in err[0]
     assert not out.exists()
@@ -146,3 +148,23 @@ def test_a_run_through_two_earlier_reports_is_listed_by_the_first_and_keeps_its_
     text = (tmp_path / "r3" / "report.md").read_text()
     assert f"| `{r1}: partial-0` |" in text and f"| `{r2}: partial-2` |" in text
     assert f"{r2}: {r1}" not in text
+
+
+def test_an_earlier_row_that_is_a_run_folder_here_counts_once_as_the_folder(tmp_path):
+    """A report of run folders and of an earlier runs.csv that lists some of them (the same
+    setting, episodes and score): each such seed counts once, as its folder, with its curve;
+    the numbers are those of the earlier report's."""
+    first = _runs(tmp_path / "first", [0, 1, 2])
+    build_report([first], tmp_path / "report-first", n_boot=50)
+    earlier = tmp_path / "report-first" / "runs.csv"
+    here = [first / "partial-0", first / "guided-0"]  # two of the six folders are here
+    build_report(here, tmp_path / "both", n_boot=50, earlier=[earlier])
+    runs = pd.read_csv(tmp_path / "both" / "runs.csv")
+    assert len(runs) == 6
+    assert (~runs["path"].str.contains("runs.csv")).sum() == 2  # the two folders, not rows
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "both" / "tables.csv"),
+        pd.read_csv(tmp_path / "report-first" / "tables.csv"),
+    )
+    text = (tmp_path / "both" / "report.md").read_text()
+    assert "4 of these runs come from earlier reports" in text

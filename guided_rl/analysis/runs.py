@@ -622,6 +622,29 @@ def earliest_source(path: str) -> str:
     return f"{files[-1]}{EARLIER_SEPARATOR}{folder}"
 
 
+def _is_a_folder_here(row: dict, runs: pd.DataFrame) -> bool:
+    """Whether an earlier report's ``row`` is one of this report's finished run folders: the
+    same cell, seed and setting (newer files record it) and the same episodes and last-40
+    score. Such a row counts once, as the folder (which has its curves); a row that differs in
+    any of them is another run of that seed, which the caller refuses."""
+    setting = row.get("setting")
+    if runs.empty or not isinstance(setting, str) or not setting:
+        return False
+    same = runs[
+        (runs["task"] == row["task"])
+        & (runs["algorithm"] == row["algorithm"])
+        & (runs["observability"] == row["observability"])
+        & (runs["seed"] == int(row["seed"]))
+        & runs["finished"].astype(bool)
+    ]
+    return any(
+        json.loads(str(folder["setting"]) or "{}") == json.loads(setting)
+        and int(folder["episodes"]) == int(row["episodes"])
+        and np.isclose(float(folder["last40"]), float(row["last40"]), rtol=1e-12, atol=0.0)
+        for folder in same.to_dict("records")
+    )
+
+
 def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     """``runset`` plus the finished runs of earlier reports' ``runs.csv`` (``earlier`` True):
     run folders stay on the machine that trained them, a report's runs.csv travels. Those runs
@@ -629,8 +652,9 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
 
     A row's setting (the ``setting`` column of newer files) is checked like a folder's: one cell
     must not mix settings. A row of an older file, without one, takes its cell's setting from
-    this report's run folders (the caller vouches for it by giving the file). A seed that
-    two sources hold in one cell is refused, naming both.
+    this report's run folders (the caller vouches for it by giving the file). A row that is
+    one of this report's run folders (:func:`_is_a_folder_here`) counts once, as the folder,
+    with its curves; any other seed that two sources hold in one cell is refused, naming both.
     """
     runs = runset.runs
     cell_settings = {
@@ -642,6 +666,8 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     for table in tables:
         frame = read_runs_csv(table)
         finished = frame[frame["finished"]]
+        here = [_is_a_folder_here(row, runs) for row in finished.to_dict("records")]
+        finished = finished.loc[~np.array(here, dtype=bool)]
         held.append(finished.assign(source=str(table), where=str(table)))
         for row in finished.to_dict("records"):
             cell = (row["task"], row["algorithm"], row["observability"])
