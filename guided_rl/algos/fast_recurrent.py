@@ -114,7 +114,9 @@ class FastRecurrentRolloutBuffer(RecurrentRolloutBuffer):
                 (initial(self.hidden_states_vf), initial(self.cell_states_vf)),
             ),
             episode_starts=padded(self.episode_starts).flatten(),
-            mask=padded(np.ones_like(self.returns)).flatten(),
+            mask=th.as_tensor(
+                cut.filled.astype(self.returns.dtype).reshape(-1), device=self.device
+            ),
         )
 
 

@@ -622,26 +622,35 @@ def earliest_source(path: str) -> str:
     return f"{files[-1]}{EARLIER_SEPARATOR}{folder}"
 
 
-def _is_a_folder_here(row: dict, runs: pd.DataFrame) -> bool:
-    """Whether an earlier report's ``row`` is one of this report's finished run folders: the
-    same cell, seed and setting (newer files record it) and the same episodes and last-40
-    score. Such a row counts once, as the folder (which has its curves); a row that differs in
-    any of them is another run of that seed, which the caller refuses."""
+def _finished_folders(runs: pd.DataFrame) -> dict[tuple, list[tuple[dict, int, float]]]:
+    """This report's finished run folders by cell and seed: each one's setting, episodes and
+    last-40 score, what :func:`_is_a_folder_here` compares an earlier row with."""
+    index: dict[tuple, list[tuple[dict, int, float]]] = {}
+    for folder in runs[runs["finished"].astype(bool)].to_dict("records") if len(runs) else []:
+        key = (folder["task"], folder["algorithm"], folder["observability"], int(folder["seed"]))
+        setting = json.loads(str(folder["setting"]) or "{}")
+        index.setdefault(key, []).append(
+            (setting, int(folder["episodes"]), float(folder["last40"]))
+        )
+    return index
+
+
+def _is_a_folder_here(row: dict, folders: dict[tuple, list[tuple[dict, int, float]]]) -> bool:
+    """Whether an earlier report's ``row`` is one of this report's finished run ``folders``
+    (:func:`_finished_folders`): the same cell, seed and setting (newer files record it) and
+    the same episodes and last-40 score. Such a row counts once, as the folder (which has its
+    curves); a row that differs in any of them is another run of that seed, which the caller
+    refuses."""
     setting = row.get("setting")
-    if runs.empty or not isinstance(setting, str) or not setting:
+    if not isinstance(setting, str) or not setting:
         return False
-    same = runs[
-        (runs["task"] == row["task"])
-        & (runs["algorithm"] == row["algorithm"])
-        & (runs["observability"] == row["observability"])
-        & (runs["seed"] == int(row["seed"]))
-        & runs["finished"].astype(bool)
-    ]
+    key = (row["task"], row["algorithm"], row["observability"], int(row["seed"]))
+    wanted = json.loads(setting)
     return any(
-        json.loads(str(folder["setting"]) or "{}") == json.loads(setting)
-        and int(folder["episodes"]) == int(row["episodes"])
-        and np.isclose(float(folder["last40"]), float(row["last40"]), rtol=1e-12, atol=0.0)
-        for folder in same.to_dict("records")
+        folder_setting == wanted
+        and episodes == int(row["episodes"])
+        and np.isclose(last40, float(row["last40"]), rtol=1e-12, atol=0.0)
+        for folder_setting, episodes, last40 in folders.get(key, [])
     )
 
 
@@ -661,12 +670,13 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
         key: group["setting"].iloc[0]
         for key, group in runs.groupby(["task", "algorithm", "observability"])
     }
+    folders = _finished_folders(runs)
     rows = []
     held = [runs.assign(source="", where=runs["path"].astype(str))] if len(runs) else []
     for table in tables:
         frame = read_runs_csv(table)
         finished = frame[frame["finished"]]
-        here = [_is_a_folder_here(row, runs) for row in finished.to_dict("records")]
+        here = [_is_a_folder_here(row, folders) for row in finished.to_dict("records")]
         finished = finished.loc[~np.array(here, dtype=bool)]
         held.append(finished.assign(source=str(table), where=str(table)))
         for row in finished.to_dict("records"):
