@@ -401,7 +401,8 @@ def _add_report(sub) -> None:
         default=[],
         metavar="RUNS_CSV",
         help="an earlier report's runs.csv (repeatable) whose run folders are not here: its "
-        "finished runs join the tables and statistics (not the curves)",
+        "finished runs join the tables and statistics, and the figures where its report "
+        "stored their curves (curves.csv beside it)",
     )
     p.add_argument("--out", required=True, help="folder for the report")
     p.add_argument("--n-boot", type=int, default=2000, dest="n_boot", help="bootstrap samples")

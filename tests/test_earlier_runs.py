@@ -168,3 +168,56 @@ def test_an_earlier_row_that_is_a_run_folder_here_counts_once_as_the_folder(tmp_
     )
     text = (tmp_path / "both" / "report.md").read_text()
     assert "4 of these runs come from earlier reports" in text
+
+
+def _task_curves(runset, task="Hopper"):
+    """Each cell's per-seed curves (learning and entropy) of ``task`` on its figure's grid."""
+    from guided_rl.analysis.plots import task_curves, task_grid
+
+    grid = task_grid(runset, task)
+    return {
+        (source, *cell): data
+        for source in ("episodes", "progress")
+        for cell, (data, _) in task_curves(runset, task, grid, source).items()
+    }
+
+
+def test_the_curves_travel_with_runs_csv_so_a_report_made_elsewhere_draws_them(tmp_path):
+    """A report stores its runs' curves beside runs.csv (curves.csv): a report made from that
+    runs.csv alone, on a machine without the folders, draws the same curves (a student's
+    after its teacher's steps too), and so does one made from that report's runs.csv."""
+    from guided_rl.analysis.report import _no_runs
+    from guided_rl.analysis.runs import add_earlier_runs, load_runs
+
+    first = _runs(tmp_path / "first", [0, 1, 2])
+    student = make_run(first, "distill-0", HOPPER, "copos", "distill", 0, 120.0 + np.arange(60.0))
+    config = json.loads((student / "config.json").read_text())
+    (student / "config.json").write_text(json.dumps(config | {"teacher_steps": 3000}))
+    build_report([first], tmp_path / "r1", n_boot=50)
+    build_report([], tmp_path / "r2", n_boot=50, earlier=[tmp_path / "r1" / "runs.csv"])
+    build_report([], tmp_path / "r3", n_boot=50, earlier=[tmp_path / "r2" / "runs.csv"])
+
+    folders = _task_curves(load_runs([first]))
+    assert len(folders) == 6 and folders[("episodes", "partial", "COPOS-distill")].shape == (1, 200)
+    for report in ("r2", "r3"):
+        drawn = _task_curves(add_earlier_runs(_no_runs(), [tmp_path / report / "runs.csv"]))
+        assert drawn.keys() == folders.keys()
+        for cell, curves in folders.items():
+            assert np.array_equal(np.isnan(drawn[cell]), np.isnan(curves)), cell
+            np.testing.assert_allclose(drawn[cell], curves, rtol=1e-6, err_msg=str(cell))
+        text = (tmp_path / report / "report.md").read_text()
+        assert "in the curves all, as their reports' curves.csv stored them" in text
+    # a student's curve begins after its teacher's steps, in the stored grid as in its folder
+    student_curve = folders[("episodes", "partial", "COPOS-distill")][0]
+    grid = np.linspace(0.0, 9000.0, 200)
+    assert np.isnan(student_curve[grid < 3100]).all() and np.isfinite(student_curve[-1])
+
+    # a runs.csv without its curves.csv (reports before it) joins the tables, not the figures
+    (tmp_path / "r1" / "curves.csv").unlink()
+    build_report([], tmp_path / "r4", n_boot=50, earlier=[tmp_path / "r1" / "runs.csv"])
+    assert _task_curves(add_earlier_runs(_no_runs(), [tmp_path / "r1" / "runs.csv"])) == {}
+    text = (tmp_path / "r4" / "report.md").read_text()
+    assert "in the curves none (their reports stored no curves.csv)" in text
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "r4" / "tables.csv"), pd.read_csv(tmp_path / "r1" / "tables.csv")
+    )

@@ -22,10 +22,18 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from guided_rl.analysis.runs import RunSet
+from guided_rl.analysis.runs import CURVES, RunSet
 from guided_rl.analysis.stats import N_BOOT, bootstrap_curve
 
-__all__ = ["GRID_POINTS", "figure_slug", "plot_task", "plot_tasks", "task_curves"]
+__all__ = [
+    "GRID_POINTS",
+    "curves_frame",
+    "figure_slug",
+    "plot_task",
+    "plot_tasks",
+    "task_curves",
+    "task_grid",
+]
 
 GRID_POINTS = 200
 """Points of the common step grid per task."""
@@ -75,6 +83,14 @@ def _interpolate(step: np.ndarray, value: np.ndarray, grid: np.ndarray) -> np.nd
     return out
 
 
+def task_grid(runset: RunSet, task: str, grid_points: int = GRID_POINTS) -> np.ndarray:
+    """The common step grid of one task's figure: ``grid_points`` from 0 to its runs' most
+    steps."""
+    runs = runset.runs[runset.runs["task"] == task]
+    max_step = float(runs["steps"].max()) if len(runs) else 0.0
+    return np.linspace(0.0, max(max_step, 1.0), grid_points)
+
+
 def task_curves(
     runset: RunSet, task: str, grid: np.ndarray, source: str = "episodes"
 ) -> dict[tuple[str, str], tuple[np.ndarray, pd.DataFrame]]:
@@ -92,8 +108,8 @@ def task_curves(
         (runset.episodes, "curve") if source == "episodes" else (runset.progress, "entropy")
     )
     runs = runset.runs[runset.runs["task"] == task]
-    if "earlier" in runs:  # runs known from an earlier report's runs.csv have no curves
-        runs = runs[~runs["earlier"].astype(bool)]
+    if "curves" in runs:  # an earlier report's run has curves only where it stored them
+        runs = runs[runs["curves"].astype(bool)]
     out = {}
     for (observability, algorithm), group in runs.groupby(
         ["observability", "algorithm"], sort=True
@@ -125,8 +141,7 @@ def plot_task(
     out_dir.mkdir(parents=True, exist_ok=True)
     runs = runset.runs[runset.runs["task"] == task]
     metric = str(runs["metric"].iloc[0]) if len(runs) else "return"
-    max_step = float(runs["steps"].max()) if len(runs) else 0.0
-    grid = np.linspace(0.0, max(max_step, 1.0), grid_points)
+    grid = task_grid(runset, task, grid_points)
     curves = {
         "episodes": task_curves(runset, task, grid, "episodes"),
         "progress": task_curves(runset, task, grid, "progress"),
@@ -233,6 +248,26 @@ def _clip_warmup(ax, grid: np.ndarray, bands: list[tuple[np.ndarray, np.ndarray]
         fontsize=7,
         color="gray",
     )
+
+
+def curves_frame(runset: RunSet, paths: dict[int, str]) -> pd.DataFrame:
+    """Every run's curves as its report's figures draw them, to travel with its ``runs.csv``
+    (as ``curves.csv``): one row per run and curve (``learning``, ``entropy``) with the run's
+    ``path`` in runs.csv (``paths``: run -> path), ``grid_end`` and the values at the grid's
+    :data:`GRID_POINTS` points ``v0``, ``v1``, ... from 0 to ``grid_end`` (empty where the run
+    has none). A later report with the same grid draws them exactly; another grid
+    interpolates between them (:func:`guided_rl.analysis.runs.add_earlier_runs`)."""
+    rows = []
+    for task in sorted(runset.runs["task"].unique()):
+        grid = task_grid(runset, task)
+        for curve, (source, _) in CURVES.items():
+            for data, group in task_curves(runset, task, grid, source).values():
+                for values, run in zip(data, group["run"], strict=True):
+                    if np.isfinite(values).any():
+                        row = {"path": paths[int(run)], "curve": curve, "grid_end": grid[-1]}
+                        rows.append(row | {f"v{i}": v for i, v in enumerate(values)})
+    columns = ["path", "curve", "grid_end", *(f"v{i}" for i in range(GRID_POINTS))]
+    return pd.DataFrame(rows, columns=columns)
 
 
 def plot_tasks(

@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from guided_rl.analysis.plots import plot_tasks
+from guided_rl.analysis.plots import curves_frame, plot_tasks
 from guided_rl.analysis.runs import (
+    CURVES_FILE,
     LAST_N,
     RunSet,
     add_earlier_runs,
@@ -848,12 +849,12 @@ def runs_root(runs: pd.DataFrame) -> Path:
     return Path(os.path.dirname(root) if len(paths) == 1 else root)
 
 
-def runs_frame(runs: pd.DataFrame) -> pd.DataFrame:
+def runs_frame(runs: pd.DataFrame, with_run: bool = False) -> pd.DataFrame:
     """One row per run (sorted by task, algorithm, observability, seed), paths relative to
-    :func:`runs_root`."""
+    :func:`runs_root`; with ``with_run`` also the run set's ``run`` index of each row."""
     root = runs_root(runs)
     frame = runs.sort_values(["task", "algorithm", "observability", "seed"]).loc[
-        :, list(RUN_COLUMNS)
+        :, list(RUN_COLUMNS) + (["run"] if with_run else [])
     ]
     earlier = runs.loc[frame.index, "earlier"].astype(bool) if "earlier" in runs else False
     frame["path"] = [
@@ -947,10 +948,19 @@ def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
     if not n:
         return []
     files = ", ".join(f"`{f}`" for f in earlier)
+    earlier_runs = runs[runs["earlier"].astype(bool)]
+    drawn = int(earlier_runs["curves"].astype(bool).sum()) if "curves" in runs else 0
+    curves = (
+        "in the curves none (their reports stored no curves.csv)"
+        if not drawn
+        else "in the curves all, as their reports' curves.csv stored them"
+        if drawn == n
+        else f"in the curves the {drawn} whose reports stored them in a curves.csv"
+    )
     return [
         f"{n} of these runs come from earlier reports ({files}), whose run folders are on "
         "another machine: they are in the tables and statistics with their last-40 scores and "
-        "last evaluations, not in the curves (the run table names the report that first listed each).",
+        f"last evaluations, {curves} (the run table names the report that first listed each).",
         "",
     ]
 
@@ -958,8 +968,8 @@ def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
 def _no_runs() -> RunSet:
     """A run set without runs (a report made from earlier reports' runs.csv alone)."""
     return RunSet(
-        runs=pd.DataFrame(columns=["run", "path", "earlier", "task", "algorithm", "observability",
-                                   "seed", "setting"]),  # fmt: skip
+        runs=pd.DataFrame(columns=["run", "path", "earlier", "curves", "task", "algorithm",
+                                   "observability", "seed", "setting"]),  # fmt: skip
         episodes=pd.DataFrame(columns=["run", "step", "curve"]),
         progress=pd.DataFrame(columns=["run", "step", "entropy"]),
     )
@@ -981,7 +991,8 @@ def build_report(
     observability: ``task, algorithm, observability, metric, mean, se, n_seeds, thesis_mean,
     thesis_se`` then ``thesis_seeds, n_runs, n_unfinished``), ``aggregate.csv`` (IQM and
     probability of improvement with CIs), ``runs.csv`` (one row per run: the columns
-    of :data:`RUN_COLUMNS`), ``against_partial.csv`` where a method faces partial runs
+    of :data:`RUN_COLUMNS`), ``curves.csv`` (each run's curves on its figure's grid:
+    :func:`~guided_rl.analysis.plots.curves_frame`), ``against_partial.csv`` where a method faces partial runs
     (:func:`against_partial_frame`), ``between_methods.csv`` where two methods of one
     algorithm share a task (:func:`between_methods_frame`) and ``figures/<task>.png`` /
     ``.pdf``.
@@ -996,8 +1007,8 @@ def build_report(
             :mod:`guided_rl.analysis.summary`), as variant ``variant`` (``NAME`` or a list of
             ``NAME`` / ``ALGORITHM=NAME``); runs named ``preset`` must be exactly a preset's.
         earlier: ``runs.csv`` files of earlier reports whose run folders are not here: their
-            finished runs join the tables and statistics, not the curves
-            (:func:`~guided_rl.analysis.runs.add_earlier_runs`).
+            finished runs join the tables and statistics, and the curves where their report
+            stored a ``curves.csv`` (:func:`~guided_rl.analysis.runs.add_earlier_runs`).
 
     Returns:
         The path of ``report.md``.
@@ -1019,8 +1030,11 @@ def build_report(
     aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed)
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
-    listed = runs_frame(runset.runs)
+    listed = runs_frame(runset.runs, with_run=True)
+    paths = dict(zip(listed.pop("run").astype(int), listed["path"], strict=True))
     listed.to_csv(out / "runs.csv", index=False)
+    # the curves travel with runs.csv, so a report made elsewhere from it still draws them
+    curves_frame(runset, paths).to_csv(out / CURVES_FILE, index=False, float_format="%.7g")
     aggregate.to_csv(out / "aggregate.csv", index=False)
     against = against_partial_frame(runset)
     if len(against):
@@ -1052,7 +1066,8 @@ def build_report(
             "95% CI of the mean over seeds."
         ),
         "",
-        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv)"
+        "Files: [tables.csv](tables.csv), [aggregate.csv](aggregate.csv), [runs.csv](runs.csv) "
+        f"(its runs' curves: [{CURVES_FILE}]({CURVES_FILE}))"
         + (", [against_partial.csv](against_partial.csv)" if len(against) else "")
         + (", [between_methods.csv](between_methods.csv)" if len(between) else "")
         + (", [escapes.csv](escapes.csv)" if len(escapes) else "")

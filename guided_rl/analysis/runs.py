@@ -337,6 +337,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         "run": index,
         "path": str(folder),
         "earlier": False,  # True for a run known only from an earlier report's runs.csv
+        "curves": True,  # whether the figures have its curves (an earlier run's: curves.csv)
         "task_id": config["task"],
         "algo": config["algo"],
         "regime": config["regime"],
@@ -654,10 +655,56 @@ def _is_a_folder_here(row: dict, folders: dict[tuple, list[tuple[dict, int, floa
     )
 
 
+CURVES_FILE = "curves.csv"
+"""The curves of a report's runs, beside its runs.csv (:func:`guided_rl.analysis.plots.curves_frame`)."""
+
+CURVES = {"learning": ("episodes", "curve"), "entropy": ("progress", "entropy")}
+"""curves.csv's curve names -> the run set's frame and column that hold each."""
+
+
+def read_curves(table: str | Path) -> dict[str, dict[str, tuple[float, np.ndarray]]]:
+    """The curves that travel with the runs.csv ``table``: run path -> curve name ->
+    ``(grid_end, values)``; empty when the report wrote none (reports before curves.csv)."""
+    path = Path(table).with_name(CURVES_FILE)
+    if not path.is_file():
+        return {}
+    try:
+        frame = pd.read_csv(path, dtype={"path": str, "curve": str})
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
+        raise ValueError(f"cannot read {path}: {err}") from None
+    missing = [c for c in ("path", "curve", "grid_end", "v0") if c not in frame.columns]
+    if missing:
+        raise ValueError(f"{path} is not a report's curves.csv (lacks {', '.join(missing)})")
+    values = frame.filter(regex=r"^v\d+$").to_numpy(float)
+    curves: dict[str, dict[str, tuple[float, np.ndarray]]] = {}
+    for row, run_values in zip(frame.to_dict("records"), values, strict=True):
+        curves.setdefault(str(row["path"]), {})[str(row["curve"])] = (
+            float(row["grid_end"]),
+            run_values,
+        )
+    return curves
+
+
+def _curve_rows(
+    run: int, curves: dict[str, tuple[float, np.ndarray]], taught: float
+) -> dict[str, pd.DataFrame]:
+    """An earlier run's stored curves as rows of a run set's frames (frame name -> rows).
+    Their steps are a student's own, as in its folder's files: the figures add its teacher's
+    steps back (:func:`guided_rl.analysis.plots.task_curves`)."""
+    frames = {}
+    for curve, (frame, column) in CURVES.items():
+        grid_end, values = curves.get(curve, (0.0, np.array([])))
+        steps = np.linspace(0.0, grid_end, len(values)) - taught
+        keep = np.isfinite(values)
+        frames[frame] = pd.DataFrame({"run": run, "step": steps[keep], column: values[keep]})
+    return frames
+
+
 def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     """``runset`` plus the finished runs of earlier reports' ``runs.csv`` (``earlier`` True):
     run folders stay on the machine that trained them, a report's runs.csv travels. Those runs
-    join the tables and statistics with their last-40 scores; they have no curves.
+    join the tables and statistics with their last-40 scores, and the figures with the curves
+    their report stored beside its runs.csv (``curves.csv``, where it wrote one).
 
     A row's setting (the ``setting`` column of newer files) is checked like a folder's: one cell
     must not mix settings. A row of an older file, without one, takes its cell's setting from
@@ -671,10 +718,11 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
         for key, group in runs.groupby(["task", "algorithm", "observability"])
     }
     folders = _finished_folders(runs)
-    rows = []
+    rows, frames = [], {"episodes": [runset.episodes], "progress": [runset.progress]}
     held = [runs.assign(source="", where=runs["path"].astype(str))] if len(runs) else []
     for table in tables:
         frame = read_runs_csv(table)
+        stored = read_curves(table)
         finished = frame[frame["finished"]]
         here = [_is_a_folder_here(row, folders) for row in finished.to_dict("records")]
         finished = finished.loc[~np.array(here, dtype=bool)]
@@ -685,21 +733,27 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
             text = text if isinstance(text, str) and text else cell_settings.get(cell, "")
             setting = json.loads(text) if text else {}
             algo, regime = _algo_and_regime(row["algorithm"], row["observability"])
+            run, taught = len(runs) + len(rows), _teacher_steps(row, setting)
+            curves = stored.get(str(row.get("path", "")), {})
+            if curves:
+                for name, part in _curve_rows(run, curves, taught).items():
+                    frames[name].append(part)
             rows.append(
                 {
                     **{c: row.get(c, np.nan) for c in ("eval_step", "eval_deterministic",
                                                         "eval_stochastic", "wall_minutes",
                                                         "resumed_from_step")},  # fmt: skip
-                    "run": len(runs) + len(rows),
+                    "run": run,
                     "path": f"{table}{EARLIER_SEPARATOR}{row.get('path', '')}",
                     "earlier": True,
+                    "curves": bool(curves),
                     "task_id": _task_id(row["task"], setting),
                     "algo": algo,
                     "regime": regime,
                     "seed": int(row["seed"]),
                     "budget": float(row["budget"]),
                     # a given teacher's steps (newer files), else the planned own teacher's
-                    "teacher_steps": _teacher_steps(row, setting),
+                    "teacher_steps": taught,
                     "task": row["task"],
                     "algorithm": row["algorithm"],
                     "observability": row["observability"],
@@ -723,7 +777,11 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
     frame = added if runs.empty else pd.concat([runs, added], ignore_index=True)
     frame["finished"] = frame["finished"].astype(bool)
     frame["earlier"] = frame["earlier"].astype(bool)
+    frame["curves"] = frame["curves"].astype(bool)
     _check_one_setting_per_cell(frame)
     return RunSet(
-        runs=frame, episodes=runset.episodes, progress=runset.progress, excluded=runset.excluded
+        runs=frame,
+        episodes=pd.concat(frames["episodes"], ignore_index=True),
+        progress=pd.concat(frames["progress"], ignore_index=True),
+        excluded=runset.excluded,
     )
