@@ -411,6 +411,46 @@ def test_the_student_fits_the_teachers_labels(teacher):
     venv.close()
 
 
+def test_the_imitation_bound_is_the_share_of_labels_the_best_policy_of_the_inputs_matches():
+    from guided_rl.algos.distill import imitation_bound
+
+    inputs = np.array([[0, 0], [0, 0], [0, 0], [1, 0], [1, 0], [0, 1]], np.float32)
+    # input [0, 0] has labels 1, 1, 2: at best 2 of 3; [1, 0] 3, 3; [0, 1] 0
+    assert imitation_bound(inputs, np.array([1, 1, 2, 3, 3, 0])) == (5 / 6, 3)
+    # labels that follow the input alone can all be matched
+    assert imitation_bound(inputs, np.array([4, 4, 4, 3, 3, 0])) == (1.0, 3)
+    # labels that follow a bit the inputs lack: at best half of them
+    hidden = np.tile([0, 1], 50)
+    assert imitation_bound(np.zeros((100, 3)), hidden) == (0.5, 1)
+
+
+class CoinTeacher:
+    """Acts on a coin the student never sees: its labels of one history disagree."""
+
+    def __init__(self):
+        self.rng = np.random.default_rng(0)
+
+    def predict(self, obs, deterministic=False):
+        return self.rng.integers(0, 2, len(obs)), None
+
+
+@pytest.mark.parametrize("teacher_model, bounded", [("constant", False), ("coin", True)])
+def test_dagger_logs_how_much_of_its_teacher_a_partial_history_student_can_match(
+    teacher, teacher_model, bounded
+):
+    venv, model, *_ = build(distill_config(teacher, imitation_bound_every=1))
+    frame = venv.get_attr("history")[0].frame_size
+    model._teacher_model = ConstantTeacher(frame) if teacher_model == "constant" else CoinTeacher()
+    model.learn(64 * 2 * 3)
+    model.train()  # one more fit, its logs not yet written out
+    logged = model.logger.name_to_value
+    share, inputs = logged["distill/imitation_bound"], logged["distill/distinct_inputs"]
+    data = model.replay_buffer
+    assert 1 < inputs < len(data)  # histories repeat (each episode starts from the same one)
+    assert (share < 1.0) == bounded and (share > 0.5 if bounded else share == 1.0)
+    venv.close()
+
+
 def test_the_fit_on_features_computed_once_gives_the_student_of_the_per_minibatch_fit(teacher):
     """The fit filters the whole dataset once and steps Adam over all parameters in one call;
     the student must be the one that filtering each minibatch and SB3's single-tensor Adam give,

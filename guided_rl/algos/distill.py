@@ -79,6 +79,30 @@ class DemonstrationSet:
         self.pos = int(rows[-1] + 1) % self.size
 
 
+def imitation_bound(inputs: np.ndarray, labels: np.ndarray) -> tuple[float, int]:
+    """How much of a teacher's discrete labels any deterministic policy of the student's
+    ``inputs`` can match: ``(share, distinct inputs)``.
+
+    Rows with the same input (bit for bit) are one input to any student, so at best it gives
+    each input that input's most frequent label; ``share`` is the matched labels' share of all.
+    Below 1, the teacher's actions depend on what the input does not hold (the imitation gap
+    of a partial-history student: the teacher's actions differ between states whose histories
+    it cannot tell apart). Only discrete inputs repeat: with continuous ones nearly every row
+    is its own input and the share is 1 whatever the teacher does, so read it with the count.
+    """
+    rows = np.ascontiguousarray(inputs).reshape(len(inputs), -1)
+    # each row's bytes in a dict: exact, and a tenth of np.unique(rows, axis=0)'s time
+    index: dict[bytes, int] = {}
+    which = np.fromiter(
+        (index.setdefault(row.tobytes(), len(index)) for row in rows), np.int64, len(rows)
+    )
+    _, label = np.unique(np.asarray(labels).reshape(len(labels)), return_inverse=True)
+    pairs, counts = np.unique(which * (label.max() + 1) + label, return_counts=True)
+    best = np.zeros(which.max() + 1, dtype=np.int64)
+    np.maximum.at(best, pairs // (label.max() + 1), counts)
+    return float(best.sum() / len(rows)), int(len(best))
+
+
 class DAgger(OnPolicyAlgorithm):
     """DAgger: a partial-history student imitating a full-state teacher (module docstring).
 
@@ -95,6 +119,11 @@ class DAgger(OnPolicyAlgorithm):
             second iteration on, 1 the teacher's only (behaviour cloning).
         dataset_size: the newest pairs kept.
         gamma: discount (unused by the fit; kept for SB3's bookkeeping).
+        imitation_bound_every: with discrete actions, every this many fits (the first
+            included; 0: never) log ``distill/imitation_bound`` and ``distill/distinct_inputs``
+            of the dataset (:func:`imitation_bound`) in SB3's logs (``sb3/``, TensorBoard):
+            the most of the teacher's labels any student of the partial history can match.
+            It costs about a tenth of a fit of 200,000 rows.
 
     The student reads its inputs through a running mean/std filter (trpo_mpi's: clip ±5),
     updated once per iteration from that iteration's rollout, before the fit: the teachers
@@ -117,6 +146,7 @@ class DAgger(OnPolicyAlgorithm):
         beta_decay: float = 0.5,
         dataset_size: int = 200_000,
         gamma: float = 0.99,
+        imitation_bound_every: int = 10,
         policy_kwargs: dict[str, Any] | None = None,
         seed: int | None = None,
         device: str = "auto",
@@ -153,6 +183,7 @@ class DAgger(OnPolicyAlgorithm):
         self.n_epochs = int(n_epochs)
         self.beta_decay = float(beta_decay)
         self.dataset_size = int(dataset_size)
+        self.imitation_bound_every = int(imitation_bound_every)
         if _init_setup_model:
             self._setup_model()
 
@@ -335,4 +366,9 @@ class DAgger(OnPolicyAlgorithm):
         self._n_updates += self.n_epochs
         self.logger.record("distill/nll", float(np.mean(losses)))
         self.logger.record("distill/dataset", n)
+        every, fits = self.imitation_bound_every, self._n_updates // self.n_epochs
+        if discrete and every > 0 and (fits - 1) % every == 0:
+            share, inputs = imitation_bound(data.observations[:n], data.actions[:n])
+            self.logger.record("distill/imitation_bound", share)
+            self.logger.record("distill/distinct_inputs", inputs)
         self.logger.record("train/n_updates", self._n_updates)

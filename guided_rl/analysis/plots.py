@@ -173,7 +173,7 @@ def plot_task(
                 if not np.isfinite(mean).any():
                     continue
                 unfinished = int((~group["finished"]).sum())
-                label = f"{algorithm} ({len(group)} seeds"
+                label = f"{algorithm} ({len(group)} seed{'' if len(group) == 1 else 's'}"
                 label += f", {unfinished} unfinished)" if unfinished else ")"
                 colour = _colour(algorithm, spare)
                 ax.plot(grid, mean, color=colour, label=label, linewidth=1.4)
