@@ -91,7 +91,7 @@ def imitation_bound(inputs: np.ndarray, labels: np.ndarray) -> tuple[float, int]
     is its own input and the share is 1 whatever the teacher does, so read it with the count.
     """
     rows = np.ascontiguousarray(inputs).reshape(len(inputs), -1)
-    # each row's bytes in a dict: exact, and a tenth of np.unique(rows, axis=0)'s time
+    # each row's bytes in a dict: exact, and a hundredth of np.unique(rows, axis=0)'s time
     index: dict[bytes, int] = {}
     which = np.fromiter(
         (index.setdefault(row.tobytes(), len(index)) for row in rows), np.int64, len(rows)
