@@ -104,9 +104,7 @@ def task_curves(
         ``(observability, algorithm) -> (curves, runs)``: a ``(seeds, grid)`` array (NaN where
         a seed has no value) and the matching rows of ``runset.runs``.
     """
-    frame, column = (
-        (runset.episodes, "curve") if source == "episodes" else (runset.progress, "entropy")
-    )
+    frame, column = getattr(runset, source), dict(CURVES.values())[source]
     runs = runset.runs[runset.runs["task"] == task]
     if "curves" in runs:  # an earlier report's run has curves only where it stored them
         runs = runs[runs["curves"].astype(bool)]

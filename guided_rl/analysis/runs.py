@@ -594,17 +594,26 @@ def refuse_a_seed_in_two_sources(rows: pd.DataFrame) -> None:
             )
 
 
-def read_runs_csv(path: str | Path, required: tuple[str, ...] = EARLIER_COLUMNS) -> pd.DataFrame:
-    """A report's ``runs.csv`` (``finished`` as booleans); a one-line error for a file that
-    cannot be read or lacks a ``required`` column."""
+def _read_report_csv(path: str | Path, required, dtype: dict, kind: str) -> pd.DataFrame:
+    """A file a report wrote; a one-line error for one that cannot be read or lacks a
+    ``required`` column (``kind`` names what it should be)."""
     path = Path(path)
     try:
-        frame = pd.read_csv(path, dtype={"setting": str, "code": str, "stack": str, "path": str})
+        frame = pd.read_csv(path, dtype=dtype)
     except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
         raise ValueError(f"cannot read {path}: {err}") from None
     missing = [c for c in required if c not in frame.columns]
     if missing:
-        raise ValueError(f"{path} is not a report's runs.csv (lacks {', '.join(missing)})")
+        raise ValueError(f"{path} is not a report's {kind} (lacks {', '.join(missing)})")
+    return frame
+
+
+def read_runs_csv(path: str | Path, required: tuple[str, ...] = EARLIER_COLUMNS) -> pd.DataFrame:
+    """A report's ``runs.csv`` (``finished`` as booleans); a one-line error for a file that
+    cannot be read or lacks a ``required`` column."""
+    frame = _read_report_csv(
+        path, required, {"setting": str, "code": str, "stack": str, "path": str}, "runs.csv"
+    )
     frame["finished"] = frame["finished"].astype(str).str.lower() == "true"
     return frame
 
@@ -668,13 +677,9 @@ def read_curves(table: str | Path) -> dict[str, dict[str, tuple[float, np.ndarra
     path = Path(table).with_name(CURVES_FILE)
     if not path.is_file():
         return {}
-    try:
-        frame = pd.read_csv(path, dtype={"path": str, "curve": str})
-    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as err:
-        raise ValueError(f"cannot read {path}: {err}") from None
-    missing = [c for c in ("path", "curve", "grid_end", "v0") if c not in frame.columns]
-    if missing:
-        raise ValueError(f"{path} is not a report's curves.csv (lacks {', '.join(missing)})")
+    frame = _read_report_csv(
+        path, ("path", "curve", "grid_end", "v0"), {"path": str, "curve": str}, CURVES_FILE
+    )
     values = frame.filter(regex=r"^v\d+$").to_numpy(float)
     curves: dict[str, dict[str, tuple[float, np.ndarray]]] = {}
     for row, run_values in zip(frame.to_dict("records"), values, strict=True):
