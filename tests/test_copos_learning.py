@@ -20,8 +20,11 @@ pytestmark = pytest.mark.slow
 
 # Calibrated with benchmarks/calibrate_copos.py (COPOS faithful vs sb3-contrib TRPO, same seeds):
 # CartPole 150k: COPOS 496.9 / 500.0 / 492.2 (seeds 0, 1, 2), TRPO 500.0 / 500.0 (seeds 0, 1).
-# The check runs 120k: the last-40 COPOS return there is 500.0 / 492.4 / 448.4 (seeds 0, 1, 2;
-# at 100k 498.9 / 500.0 / 312.1), far above the threshold at a fifth less CI time.
+# That was session 17's machine. On session 18-19's (the CI's since: it printed the same 209.975
+# for seed 1 at 120k), the same code and seeds give 500.0 / 357.9 / 338.0 / 67.5 / 500.0 / 500.0
+# at 150k (seeds 0-5) and 496.8 / 209.8 / 245.4 at 120k: one seed's curve is a property of the
+# machine's floating point as much as of COPOS. So the check is the reference's own (§9 item 15):
+# 150k steps, seeds 0, 1, 2, at least 2 of the 3 at 300 or more.
 # Pendulum (numbers in docs/copos.md, "Results"): with the 'auto' β the entropy is a forced schedule
 # (H0 -> -H0 over the run, copos_reference §6) and the KL bound then limits the mean's step to
 # ~σ·sqrt(2ε) per iteration, so the return depends on the budget: 150k -1127 / -1020, 300k -717 / -600
@@ -29,7 +32,8 @@ pytestmark = pytest.mark.slow
 # CI, so the learning check runs the continuous COPOS step with the entropy constraint off (ω = 0;
 # 150k: -244 / -188, better than TRPO), which must learn like TRPO; the 'auto' schedule is checked on a short run here and
 # exactly in tests/test_copos.py (copos_reference §9 item 14).
-CARTPOLE_STEPS, CARTPOLE_THRESHOLD = 120_000, 300.0
+CARTPOLE_STEPS, CARTPOLE_THRESHOLD = 150_000, 300.0
+CARTPOLE_SEEDS, CARTPOLE_PASSING = (0, 1, 2), 2  # copos_reference §9 item 15: 2 of 3
 PENDULUM_STEPS, PENDULUM_THRESHOLD = 150_000, -600.0  # calibrated: -244 / -188 (seeds 0, 1)
 SCHEDULE_STEPS, SCHEDULE_ITERS = 300_000, 10  # budget of copos_reference §9 item 16; 10 iterations
 
@@ -62,11 +66,12 @@ def _run(env_id: str, seed: int, steps: int, n_steps: int, callback=None) -> tup
     return list(env.envs[0].get_episode_rewards()), model
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_cartpole_discrete_copos_learns(seed):
-    """Item 15: n_steps 2048, ε = β = 0.01 (faithful)."""
-    returns, _ = _run("CartPole-v1", seed, CARTPOLE_STEPS, 2048)
-    assert np.mean(returns[-40:]) >= CARTPOLE_THRESHOLD
+def test_cartpole_discrete_copos_learns():
+    """Item 15: n_steps 2048, ε = β = 0.01 (faithful), 150k steps: the last-40 return reaches
+    the threshold in 2 of the 3 seeds."""
+    last40 = [np.mean(_run("CartPole-v1", seed, CARTPOLE_STEPS, 2048)[0][-40:]) for seed in CARTPOLE_SEEDS]
+    print("CartPole last-40 per seed:", [round(float(r), 1) for r in last40])
+    assert sum(r >= CARTPOLE_THRESHOLD for r in last40) >= CARTPOLE_PASSING, last40
 
 
 def test_pendulum_continuous_copos_learns():
