@@ -23,8 +23,8 @@ pytestmark = pytest.mark.slow
 # Those were earlier machines' numbers (to session 17). On sessions 18-19's (the CI's since: it
 # printed the same 209.975 for seed 1 at 120k), the same code and seeds give 500.0 / 319.4 /
 # 355.2 / 58.0 / 500.0 / 500.0 at 150k (seeds 0-5, benchmarks/calibrate_copos.py): one seed's
-# curve is a property of the machine's floating point as much as of COPOS. So the check is the reference's own (§9 item 15):
-# 150k steps, seeds 0, 1, 2, at least 2 of the 3 at 300 or more.
+# curve is a property of the machine's floating point as much as of COPOS. So the check is the
+# reference's own (§9 item 15): 150k steps, seeds 0, 1, 2, at least 2 of the 3 at 300 or more.
 # Pendulum (numbers in docs/copos.md, "Results"): with the 'auto' β the entropy is a forced schedule
 # (H0 -> -H0 over the run, copos_reference §6) and the KL bound then limits the mean's step to
 # ~σ·sqrt(2ε) per iteration, so the return depends on the budget: 150k -1127 / -1020, 300k -717 / -600

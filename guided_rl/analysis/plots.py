@@ -91,6 +91,10 @@ def task_grid(runset: RunSet, task: str, grid_points: int = GRID_POINTS) -> np.n
     return np.linspace(0.0, max(max_step, 1.0), grid_points)
 
 
+#: the run set's frame -> the column of the curve it holds (from :data:`runs.CURVES`)
+_CURVE_COLUMN = dict(CURVES.values())
+
+
 def task_curves(
     runset: RunSet, task: str, grid: np.ndarray, source: str = "episodes"
 ) -> dict[tuple[str, str], tuple[np.ndarray, pd.DataFrame]]:
@@ -104,7 +108,7 @@ def task_curves(
         ``(observability, algorithm) -> (curves, runs)``: a ``(seeds, grid)`` array (NaN where
         a seed has no value) and the matching rows of ``runset.runs``.
     """
-    frame, column = getattr(runset, source), dict(CURVES.values())[source]
+    frame, column = getattr(runset, source), _CURVE_COLUMN[source]
     runs = runset.runs[runset.runs["task"] == task]
     if "curves" in runs:  # an earlier report's run has curves only where it stored them
         runs = runs[runs["curves"].astype(bool)]

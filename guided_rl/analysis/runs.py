@@ -594,7 +594,9 @@ def refuse_a_seed_in_two_sources(rows: pd.DataFrame) -> None:
             )
 
 
-def _read_report_csv(path: str | Path, required, dtype: dict, kind: str) -> pd.DataFrame:
+def _read_report_csv(
+    path: str | Path, required: tuple[str, ...], dtype: dict[str, type], kind: str
+) -> pd.DataFrame:
     """A file a report wrote; a one-line error for one that cannot be read or lacks a
     ``required`` column (``kind`` names what it should be)."""
     path = Path(path)
