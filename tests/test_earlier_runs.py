@@ -101,6 +101,28 @@ def test_an_earlier_run_called_preset_must_have_a_presets_setting(tmp_path, caps
     assert pd.read_csv(summary)["variant"].tolist() == ["kl-0.5"]
 
 
+def test_earlier_preset_runs_without_a_recorded_setting_are_named_as_unchecked(tmp_path):
+    """A runs.csv older than the setting column cannot be checked against the presets: its
+    runs stay in the summary, and the report says which file they came from."""
+    preset = tmp_path / "preset"
+    _preset_run(preset, "p0", "copos", "partial", 0, np.arange(50.0) / 10)
+    build_report([preset], tmp_path / "ok", n_boot=20)
+    rows = pd.read_csv(tmp_path / "ok" / "runs.csv")
+    old = tmp_path / "old" / "runs.csv"
+    old.parent.mkdir()
+    rows.drop(columns=["setting"]).to_csv(old, index=False)
+    build_report([], tmp_path / "checked", n_boot=20, earlier=[tmp_path / "ok" / "runs.csv"],
+                 summary=tmp_path / "s1.csv")  # fmt: skip
+    assert "not checked against the presets" not in (tmp_path / "checked" / "report.md").read_text()
+
+    summary = tmp_path / "s2.csv"
+    report = build_report([], tmp_path / "unchecked", n_boot=20, earlier=[old], summary=summary)
+    text = report.read_text()
+    assert "1 run summarised as variant `preset` was not checked against the presets: " \
+        f"they come from `{old}`, older than the recorded setting" in text  # fmt: skip
+    assert pd.read_csv(summary)["variant"].tolist() == ["preset"]
+
+
 @pytest.mark.parametrize("columns", [["task", "seed"]])
 def test_a_file_that_is_not_a_runs_csv_is_named(tmp_path, capsys, columns):
     bad = tmp_path / "notes.csv"

@@ -17,6 +17,7 @@ import pandas as pd
 from guided_rl.analysis.plots import curves_frame, plot_tasks
 from guided_rl.analysis.runs import (
     CURVES_FILE,
+    EARLIER_SEPARATOR,
     LAST_N,
     RunSet,
     add_earlier_runs,
@@ -921,15 +922,22 @@ def _runs_section(runs: pd.DataFrame, listed: pd.DataFrame) -> list[str]:
     return lines
 
 
-def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> None:
-    """Every finished run summarised as variant ``preset`` must be exactly what a preset makes."""
+def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> list[str]:
+    """Every finished run summarised as variant ``preset`` must be exactly what a preset makes.
+
+    Returns the paths of the runs it could not check: runs of earlier reports whose
+    ``runs.csv`` predates the recorded setting (their folders are elsewhere, so nothing here
+    says how they were made). They stay in the summary, and the report names them
+    (:func:`_unchecked_note`): refusing them would drop published cells, passing them silently
+    would claim a check that did not happen."""
     named = runs["algorithm"].map(lambda a: variants.get(a, variants.get(""))) == "preset"
+    unchecked = []
     for row in runs[runs["finished"].astype(bool) & named].itertuples():
         path = row.path
         if getattr(row, "earlier", False):
-            # A run of an earlier report: checked through its recorded setting where its
-            # runs.csv has one (older files do not; their own report checked them).
-            if not row.setting:
+            # A run of an earlier report: checked through its recorded setting
+            if not isinstance(row.setting, str) or not row.setting:
+                unchecked.append(str(path))
                 continue
             config = {**json.loads(row.setting), "algo": row.algo, "regime": row.regime,
                       "seed": int(row.seed)}  # fmt: skip
@@ -940,6 +948,22 @@ def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> None:
             raise ValueError(
                 f"{path} is not a preset run ({mismatch}); name its variant with --variant"
             )
+    return unchecked
+
+
+def _unchecked_note(unchecked: list[str]) -> list[str]:
+    """The report's word on the runs it summarised as ``preset`` without checking them."""
+    if not unchecked:
+        return []
+    first = sorted({earliest_source(path).split(EARLIER_SEPARATOR)[0] for path in unchecked})
+    n = len(unchecked)
+    runs = f"{n} run{'s' * (n > 1)} summarised as variant `preset` {'were' if n > 1 else 'was'}"
+    return [
+        f"{runs} not checked against the presets: they come from "
+        f"{', '.join(f'`{f}`' for f in first)}, older than the recorded setting (the run "
+        "table lists them).",
+        "",
+    ]
 
 
 def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
@@ -1021,9 +1045,10 @@ def build_report(
     runset = add_earlier_runs(runset, list(earlier))
     if runset.runs.empty:
         raise ValueError("no finished run in " + ", ".join(map(str, earlier)))
+    unchecked: list[str] = []
     if summary is not None:
         variants = parse_variants(variant)
-        _check_preset_runs(runset.runs, variants)
+        unchecked = _check_preset_runs(runset.runs, variants)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = table_frame(runset)
@@ -1057,6 +1082,7 @@ def build_report(
         ),
         "",
         *_earlier_note(runs, earlier),
+        *_unchecked_note(unchecked),
         (
             f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
             "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "
