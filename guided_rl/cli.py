@@ -422,6 +422,12 @@ def _add_report(sub) -> None:
         help="the cells' variant in --summary: preset (default; those runs must be a preset's), "
         "a short name such as faithful, or ALGORITHM=NAME (repeatable), e.g. TRPO=sb3",
     )
+    p.add_argument(
+        "--reference",
+        metavar="ALGO",
+        help="an algorithm (e.g. copos) whose partial runs every other algorithm's partial "
+        "runs and methods face too, in P(X > Y) and the tests against partial",
+    )
 
 
 def _report(args: argparse.Namespace, argv: list[str]) -> int:
@@ -444,6 +450,7 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
         summary=args.summary,
         variant=args.variant or ["preset"],
         earlier=args.earlier,
+        reference=args.reference,
     )
     print(f"grl report: wrote {path}" + (f" and {args.summary}" if args.summary else ""))
     return 0

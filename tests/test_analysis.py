@@ -911,3 +911,42 @@ def test_seeds_to_resolve_a_gap_and_when_none_can():
     assert np.isinf(seeds_to_resolve(-182.19, 547.0, 77.4))
     assert np.isnan(seeds_to_resolve(0.0, 547.0, 77.4))
     assert np.isnan(seeds_to_resolve(10.0, float("nan"), 77.4))
+
+
+def test_a_reference_algorithm_s_partial_runs_are_faced_by_every_other_algorithm(tmp_path, capsys):
+    """``--reference copos``: RecurrentPPO's partial and guided cells are also tested against
+    COPOS's partial seeds (named in the row), in the same Holm family; a report without it
+    keeps only the same-algorithm rows; an unknown reference is a one-line error."""
+    from guided_rl.cli import main
+
+    for seed in range(5):
+        make_run(tmp_path, f"cp{seed}", ROCK, "copos", "partial", seed, [1.0 + seed] * 40)
+        make_run(tmp_path, f"rp{seed}", ROCK, "recurrentppo", "partial", seed, [6.0 + seed] * 40)
+        make_run(tmp_path, f"rg{seed}", ROCK, "recurrentppo", "guided", seed, [0.5 + seed] * 40)
+    path = build_report([tmp_path], tmp_path / "report", n_boot=50, reference="COPOS")
+    table = pd.read_csv(tmp_path / "report" / "against_partial.csv")
+    rows = {(r.algorithm, r.method, r.against): r for r in table.itertuples()}
+    assert set(rows) == {
+        ("RecurrentPPO", "guided", "partial"),
+        ("RecurrentPPO", "partial", "COPOS partial"),
+        ("RecurrentPPO", "guided", "COPOS partial"),
+    }
+    memory = rows[("RecurrentPPO", "partial", "COPOS partial")]
+    assert memory.p_improvement == 1.0 and memory.mann_whitney_p == pytest.approx(2 / 252)
+    assert memory.holm_p == pytest.approx(3 * 2 / 252) and memory.verdict == "above"
+    assert rows[("RecurrentPPO", "guided", "COPOS partial")].p_improvement < 0.5
+    aggregate = pd.read_csv(tmp_path / "report" / "aggregate.csv")
+    assert "partial>COPOS partial" in set(aggregate["regime"])
+    text = path.read_text()
+    assert "| RecurrentPPO | P(partial > COPOS partial) | 1.000 |" in text
+    assert "| RockSample(4,4) | RecurrentPPO | partial | 8.00 (5) | COPOS partial: 3.00 (5) |" in text
+
+    build_report([tmp_path], tmp_path / "plain", n_boot=50)
+    plain = pd.read_csv(tmp_path / "plain" / "against_partial.csv")
+    assert set(plain["against"]) == {"partial"} and len(plain) == 1
+
+    out = tmp_path / "bad"
+    assert main(["report", str(tmp_path), "--reference", "dqn", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--reference dqn: not an algorithm" in err[0]
+    assert not out.exists()

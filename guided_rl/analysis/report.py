@@ -49,7 +49,7 @@ from guided_rl.analysis.summary import (
     verdict,
 )
 from guided_rl.envs.registry import TASKS
-from guided_rl.experiments.algorithms import algorithm_label
+from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
 
 __all__ = [
@@ -86,7 +86,7 @@ TABLE_COLUMNS = [
     "seeds_to_resolve",
 ]
 AGAINST_PARTIAL_COLUMNS = [
-    "task", "algorithm", "method", "seeds", "partial_seeds", "mean", "partial_mean",
+    "task", "algorithm", "method", "against", "seeds", "partial_seeds", "mean", "partial_mean",
     "difference", "p_improvement", "mann_whitney_p", "holm_p", "welch_p", "verdict",
     "task_holm_p", "task_verdict",
 ]  # fmt: skip
@@ -198,13 +198,17 @@ def _by_task(group: pd.DataFrame) -> dict[str, np.ndarray]:
     }
 
 
-def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.DataFrame:
-    """IQM per (algorithm, regime) and probability of improvement of guided over partial.
+def aggregate_frame(
+    runset: RunSet, n_boot: int = N_BOOT, seed: int = 0, reference: str | None = None
+) -> pd.DataFrame:
+    """IQM per (algorithm, regime) and probability of improvement of each method over partial.
 
     Rows with ``statistic == "iqm"``: the IQM of the normalised per-seed scores pooled over the
     tasks the group has runs on, with a stratified-bootstrap 95% CI. Rows with ``statistic ==
-    "probability_of_improvement"`` (regime ``guided>partial``): P(guided > partial), averaged
-    over the tasks where the algorithm has both, with a stratified-bootstrap 95% CI.
+    "probability_of_improvement"`` (regime ``guided>partial``, ...): P(method > partial),
+    averaged over the tasks where the algorithm has both, with a stratified-bootstrap 95% CI;
+    with ``reference`` (an algorithm, e.g. ``copos``) also every other algorithm's partial
+    runs and methods over the reference's partial runs (regime ``partial>COPOS partial``).
     """
     runs = normalised_scores(runset)
     runs = runs[np.isfinite(runs["score"].to_numpy(float))]
@@ -232,7 +236,7 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
         )
     # Every method that trains for a partial test against the partial baseline ("which
     # method, when"): guided>partial first, as in the thesis.
-    for algo, regime, method, partial in _contenders(runs):
+    for algo, regime, method, partial, against in _contenders(runs, reference):
         estimate, low, high, tasks = stratified_probability_of_improvement(
             _by_task(method), _by_task(partial), n_boot=n_boot, seed=seed
         )
@@ -243,7 +247,7 @@ def aggregate_frame(runset: RunSet, n_boot: int = N_BOOT, seed: int = 0) -> pd.D
             {
                 "statistic": "probability_of_improvement",
                 "algorithm": algorithm_label(algo),
-                "regime": f"{regime}>{BASELINE_METHOD}",
+                "regime": f"{regime}>{against}",
                 "estimate": estimate,
                 "ci_low": low,
                 "ci_high": high,
@@ -269,13 +273,29 @@ def _contending_methods(runs: pd.DataFrame, algo: str) -> list[str]:
     return [r for r in REGIMES if r not in ("full", BASELINE_METHOD) and r in present]
 
 
-def _contenders(runs: pd.DataFrame):
-    """``(algo, method, its runs, the same algorithm's partial runs)`` for every method that
-    trains for a partial test (guided first, as in the thesis) and has partial runs to face."""
+def _contenders(runs: pd.DataFrame, reference: str | None = None):
+    """``(algo, method, its runs, the partial runs it faces, their name)`` for every method
+    that trains for a partial test (guided first, as in the thesis) and has the same
+    algorithm's partial runs to face (named ``partial``); then, with ``reference`` (an
+    algorithm), every other algorithm's partial runs and methods against the reference's
+    partial runs (named ``COPOS partial``): one baseline for algorithms beyond the thesis, such
+    as RecurrentPPO's learned memory against COPOS's fixed window."""
+    def cell(algo: str, regime: str) -> pd.DataFrame:
+        return runs[(runs["algo"] == algo) & (runs["regime"] == regime)]
+
     for algo in sorted(runs["algo"].unique()):
-        partial = runs[(runs["algo"] == algo) & (runs["regime"] == BASELINE_METHOD)]
+        partial = cell(algo, BASELINE_METHOD)
         for regime in _contending_methods(runs, algo) if not partial.empty else []:
-            yield algo, regime, runs[(runs["algo"] == algo) & (runs["regime"] == regime)], partial
+            yield algo, regime, cell(algo, regime), partial, BASELINE_METHOD
+    if reference is None:
+        return
+    baseline = cell(reference, BASELINE_METHOD)
+    name = f"{algorithm_label(reference)} {BASELINE_METHOD}"
+    for algo in sorted(set(runs["algo"].unique()) - {reference}) if not baseline.empty else []:
+        present = set(runs.loc[runs["algo"] == algo, "regime"])
+        mine = [BASELINE_METHOD] if BASELINE_METHOD in present else []
+        for regime in mine + _contending_methods(runs, algo):
+            yield algo, regime, cell(algo, regime), baseline, name
 
 
 def _test_row(x: np.ndarray, y: np.ndarray) -> dict:
@@ -322,22 +342,30 @@ def _scores(cell: pd.DataFrame, task: str) -> np.ndarray:
     return cell.loc[cell["task"] == task, "last40"].to_numpy(float)
 
 
-def against_partial_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
-    """Every method against the same algorithm's partial runs, task by task, with tests.
+def against_partial_frame(
+    runset: RunSet, alpha: float = 0.05, reference: str | None = None
+) -> pd.DataFrame:
+    """Every method against the same algorithm's partial runs, task by task, with tests; with
+    ``reference`` (an algorithm) also every other algorithm's partial runs and methods against
+    the reference's partial runs (``against`` names the runs faced: ``partial``, or e.g.
+    ``COPOS partial``).
 
-    One row per (task, algorithm, method) where both have finished runs: seeds, means, their
+    One row per (task, algorithm, method, against) where both have finished runs: seeds, means, their
     difference, P(X > Y), the two-sided Mann-Whitney p (:func:`mann_whitney_p`), that p
     Holm-adjusted over every row of the table (the family of this report's comparisons),
     Welch's p, and ``verdict``: ``above`` / ``below`` where the adjusted p is under ``alpha``,
     else ``n.s.``. Unfinished runs are left out: a test compares final scores."""
     runs = _finished_scores(runset)
     rows = []
-    for algo, regime, method, partial in _contenders(runs):
+    for algo, regime, method, partial, against in _contenders(runs, reference):
         for task in sorted(set(method["task"]) & set(partial["task"])):
             row = _test_row(_scores(method, task), _scores(partial, task))
             row["partial_seeds"] = row.pop("other_seeds")
             row["partial_mean"] = row.pop("other_mean")
-            rows.append({"task": task, "algorithm": algorithm_label(algo), "method": regime, **row})
+            rows.append(
+                {"task": task, "algorithm": algorithm_label(algo), "method": regime,
+                 "against": against, **row}
+            )  # fmt: skip
     return _with_holm(rows, AGAINST_PARTIAL_COLUMNS, alpha)
 
 
@@ -397,7 +425,9 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
         "### Each method against partial, task by task",
         "",
         (
-            "A method's finished seeds against the same algorithm's partial seeds on one task: "
+            "A method's finished seeds against the same algorithm's partial seeds on one task"
+            + _reference_clause(table)
+            + ": "
             "the means, P(X > Y), the two-sided Mann-Whitney U test (exact; with tied scores "
             "the exact permutation test given the ties, docs/report.md), its p Holm-adjusted "
             "over all "
@@ -411,12 +441,24 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|---|" + rule,
     ]
     for r in table.itertuples():
+        faced = "" if r.against == BASELINE_METHOD else f"{r.against}: "
         lines.append(
             f"| {r.task} | {r.algorithm} | {r.method} | {_num(r.mean)} ({r.seeds}) | "
-            f"{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, per_task)}"
+            f"{faced}{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, per_task)}"
         )
     lines.append("")
     return lines
+
+
+def _reference_clause(table: pd.DataFrame) -> str:
+    """The words for the rows against another algorithm's partial runs, where there are some."""
+    faced = sorted(set(table["against"]) - {BASELINE_METHOD}) if "against" in table else []
+    if not faced:
+        return ""
+    return (
+        f" (and, named in the partial column, every other algorithm's partial and method runs "
+        f"against {', '.join(faced)}: `grl report --reference`)"
+    )
 
 
 def _between_methods_section(table: pd.DataFrame) -> list[str]:
@@ -725,7 +767,11 @@ def _escape_section(label: str, trap_value: float, escapes: pd.DataFrame) -> lis
 
 
 def _aggregate_section(
-    aggregate: pd.DataFrame, runs: pd.DataFrame, against: pd.DataFrame, between: pd.DataFrame
+    aggregate: pd.DataFrame,
+    runs: pd.DataFrame,
+    against: pd.DataFrame,
+    between: pd.DataFrame,
+    reference: str | None = None,
 ) -> list[str]:
     lines = [
         "## Aggregate across tasks",
@@ -759,7 +805,9 @@ def _aggregate_section(
         "",
         (
             "P(X > Y) of a run X of a method (guided, asymmetric, ...) over a partial run Y of "
-            "the same algorithm and task "
+            "the same algorithm and task"
+            + _reference_clause(against)
+            + " "
             "(Mann-Whitney: each pair counts 1 if X > Y, 1/2 if tied), averaged over the tasks "
             "where both exist; 95% CI from a stratified bootstrap. 0.5 means no difference."
         ),
@@ -780,41 +828,42 @@ def _aggregate_section(
                 f"{r.ci_high:.3f}] | {r.tasks.replace(';', ', ')} | {r.n_runs} |"
             )
         lines.append("")
-        lines += _comparison_caveats(runs)
+        lines += _comparison_caveats(runs, reference)
     lines += _against_partial_section(against)
     lines += _between_methods_section(between)
     return lines
 
 
-def _comparison_caveats(runs: pd.DataFrame) -> list[str]:
+def _comparison_caveats(runs: pd.DataFrame, reference: str | None = None) -> list[str]:
     """What a P(method > partial) above does not control for: a method's runs with another
-    budget than its partial runs (a student given a teacher's steps on top), or whose last-40
-    episodes used the full state (a teacher's actions, full samples still drawn)."""
-    lines = []
+    budget than the partial runs they face (a student given a teacher's steps on top), or
+    whose last-40 episodes used the full state (a teacher's actions, full samples still
+    drawn)."""
+    lines, flagged = [], set()
     finished = runs[runs["finished"].astype(bool)]
-    for (task, _algo), group in finished.groupby(["task", "algo"], sort=True):
-        partial = group[group["regime"] == BASELINE_METHOD]
-        if partial.empty:
-            continue
-        for _regime, method in group[~group["regime"].isin(("full", BASELINE_METHOD))].groupby(
-            "regime", sort=True
-        ):
-            name = method["algorithm"].iloc[0]
-            theirs, ours = sorted(set(partial["budget"])), sorted(set(method["budget"]))
-            if ours != theirs:
-                lines.append(
-                    f"⚠ {task} {name}: budget {', '.join(f'{b:.0f}' for b in ours)} against "
-                    f"partial's {', '.join(f'{b:.0f}' for b in theirs)}: its P(> partial) "
-                    "compares unequal budgets."
-                )
-            shares = method["last40_full_share"].to_numpy(float)
-            used = int(np.sum(np.nan_to_num(shares) > 0))
-            if used:
-                lines.append(
-                    f"⚠ {task} {name}: the last {LAST_N} training episodes of {used} of "
-                    f"{len(method)} seeds used the full state (full samples or a teacher's "
-                    "actions): its P(> partial) is not the partial-view policy's alone."
-                )
+    pairs = [
+        (task, method[method["task"] == task], partial[partial["task"] == task], against)
+        for _algo, _regime, method, partial, against in _contenders(finished, reference)
+        for task in sorted(set(method["task"]) & set(partial["task"]))
+    ]
+    for task, method, partial, against in sorted(pairs, key=lambda p: p[0]):
+        name = method["algorithm"].iloc[0]
+        theirs, ours = sorted(set(partial["budget"])), sorted(set(method["budget"]))
+        if ours != theirs:
+            lines.append(
+                f"⚠ {task} {name}: budget {', '.join(f'{b:.0f}' for b in ours)} against "
+                f"{against}'s {', '.join(f'{b:.0f}' for b in theirs)}: its P(> {against}) "
+                "compares unequal budgets."
+            )
+        shares = method["last40_full_share"].to_numpy(float)
+        used = int(np.sum(np.nan_to_num(shares) > 0))
+        if used and (task, name) not in flagged:
+            flagged.add((task, name))
+            lines.append(
+                f"⚠ {task} {name}: the last {LAST_N} training episodes of {used} of "
+                f"{len(method)} seeds used the full state (full samples or a teacher's "
+                "actions): its P(> partial) is not the partial-view policy's alone."
+            )
     return [*lines, ""] if lines else []
 
 
@@ -989,6 +1038,24 @@ def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
     ]
 
 
+def _reference_algo(runs: pd.DataFrame, reference: str) -> str:
+    """``reference`` as an algorithm key (``copos`` or its label ``COPOS``), which must have
+    finished partial runs here."""
+    keys = {algo.lower(): algo for algo in ALGORITHMS} | {
+        algorithm_label(algo).lower(): algo for algo in ALGORITHMS
+    }
+    algo = keys.get(str(reference).lower())
+    if algo is None:
+        raise ValueError(
+            f"--reference {reference}: not an algorithm (one of {', '.join(sorted(ALGORITHMS))})"
+        )
+    finished = runs[runs["finished"].astype(bool)]
+    if not ((finished["algo"] == algo) & (finished["regime"] == BASELINE_METHOD)).any():
+        raise ValueError(f"--reference {reference}: no finished {algorithm_label(algo)} "
+                         f"{BASELINE_METHOD} run to compare with")  # fmt: skip
+    return algo
+
+
 def _no_runs() -> RunSet:
     """A run set without runs (a report made from earlier reports' runs.csv alone)."""
     return RunSet(
@@ -1007,6 +1074,7 @@ def build_report(
     summary: str | Path | None = None,
     variant: str | list[str] = "preset",
     earlier: list[str | Path] = (),
+    reference: str | None = None,
 ) -> Path:
     """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
 
@@ -1033,6 +1101,9 @@ def build_report(
         earlier: ``runs.csv`` files of earlier reports whose run folders are not here: their
             finished runs join the tables and statistics, and the curves where their report
             stored a ``curves.csv`` (:func:`~guided_rl.analysis.runs.add_earlier_runs`).
+        reference: an algorithm (``copos``) whose partial runs every other algorithm's
+            partial runs and methods face too, in the probability of improvement and the
+            tests against partial (:func:`against_partial_frame`).
 
     Returns:
         The path of ``report.md``.
@@ -1049,10 +1120,12 @@ def build_report(
     if summary is not None:
         variants = parse_variants(variant)
         unchecked = _check_preset_runs(runset.runs, variants)
+    if reference is not None:
+        reference = _reference_algo(runset.runs, reference)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = table_frame(runset)
-    aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed)
+    aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed, reference=reference)
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
     listed = runs_frame(runset.runs, with_run=True)
@@ -1061,7 +1134,7 @@ def build_report(
     # the curves travel with runs.csv, so a report made elsewhere from it still draws them
     curves_frame(runset, paths).to_csv(out / CURVES_FILE, index=False, float_format="%.7g")
     aggregate.to_csv(out / "aggregate.csv", index=False)
-    against = against_partial_frame(runset)
+    against = against_partial_frame(runset, reference=reference)
     if len(against):
         against.to_csv(out / "against_partial.csv", index=False)
     between = between_methods_frame(runset)
@@ -1102,7 +1175,7 @@ def build_report(
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out, escapes)
-    lines += _aggregate_section(aggregate, runs, against, between)
+    lines += _aggregate_section(aggregate, runs, against, between, reference)
     lines += _runs_section(runs, listed)
     if runset.excluded:
         lines += ["", "## Excluded runs", "", "Left out of every table, figure and statistic:", ""]
