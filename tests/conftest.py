@@ -100,19 +100,19 @@ if "grl-test/Toy-v0" not in gym.registry:
     )
 
 
-# The longest tests first (seconds measured on a 2-core machine with two trainings running,
-# `pytest -n 0 -m "slow or not slow" --durations=0`: the Ray sweep 267, COPOS's learning checks
-# 92 / 91 / 75, the kill-and-resume runs 20-96 each, a sweep with a killed worker 52, the freeze
-# check 32, the run locks 10-20). With `--maxschedchunk 1` (Makefile) pytest-xdist hands out
-# tests one by one in this order, so a long test never starts last while the other process
-# idles: simulated from those durations, the suite's wall time on 2 processes falls from 726 s
-# to 594 s (the sum is 1,187 s).
+# The longest tests first (seconds measured in session 20 on a 2-core machine with two
+# trainings running, `pytest -n 2 --maxschedchunk 1 -m "slow or not slow" --durations=25`:
+# COPOS's CartPole check 568, the Ray sweep 163, a sweep with a killed worker 130, the Pendulum
+# check 113, the freeze checks 87-96, the kill-and-resume runs 31-94 each, the run locks 26-46;
+# the suite 1,219 s, and 610 s in CI). With `--maxschedchunk 1` (Makefile) pytest-xdist hands
+# out tests one by one in this order, so a long test never starts last while the other
+# process idles.
 LONG_FIRST = (
-    "tests/test_sweep.py::test_ray_backend_matches_local_backend_and_stops_on_sigterm",
     "tests/test_copos_learning.py::",
-    "tests/test_resume.py::",
+    "tests/test_sweep.py::test_ray_backend_matches_local_backend_and_stops_on_sigterm",
     "tests/test_sweep.py::test_sweep_with_a_killed_worker_finishes_on_rerun",
     "tests/test_copos_freeze.py::",
+    "tests/test_resume.py::",
     "tests/test_run_lock.py::",
 )
 
