@@ -1,4 +1,5 @@
-"""The ``grl`` command line: train, sweep, report, eval, summary, compare, tasks, presets, demo."""
+"""The ``grl`` command line: train, sweep, report, eval, record, summary, compare, status, tasks,
+methods, presets, demo."""
 
 from __future__ import annotations
 
@@ -602,6 +603,13 @@ def _methods(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _status(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.status import status_report
+
+    print("\n".join(status_report(args.runs)))
+    return 0
+
+
 def _demo(args: argparse.Namespace, argv: list[str]) -> int:
     from guided_rl.experiments.demo import run_demo
 
@@ -647,6 +655,16 @@ def build_parser() -> argparse.ArgumentParser:
         "--variant", action="append", help="only cells of this variant (repeatable), e.g. preset"
     )
     comp.add_argument("--csv", help="also write the table as CSV to this file")
+    stat = sub.add_parser(
+        "status",
+        help="where each run folder stands: finished, running, stopped, steps, rate, ETA",
+        description="One line per run folder under RUNS: its state (finished, running with "
+        "the process that holds it, stopped at a checkpoint, not started), steps against its "
+        "budget (a distill student's own teacher counted), its last-40 score so far, the "
+        "rate of its current or last process and, while it trains, when it should finish. "
+        "Reads the folders only, beside a running sweep.",
+    )
+    stat.add_argument("runs", nargs="+", help="run folders or folders containing runs")
     sub.add_parser("tasks", help="list the registered guided_rl tasks and their defaults")
     sub.add_parser("methods", help="list the methods (--regime values)")
     sub.add_parser("presets", help="list the thesis experiments grl sweep can run")
@@ -668,6 +686,7 @@ COMMANDS = {
     "record": _record,
     "summary": _summary,
     "compare": _compare,
+    "status": _status,
     "tasks": _tasks,
     "methods": _methods,
     "presets": _presets,
