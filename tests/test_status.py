@@ -77,6 +77,23 @@ def test_a_students_own_teacher_counts_in_its_steps_and_budget(tmp_path):
     assert lines[-1] == "1 run: 1 stopped"  # the teacher is part of its student's run
 
 
+def test_the_rate_is_the_recent_one(tmp_path):
+    """The ETA follows the machine now: the rate over the last five minutes of the current
+    process (its first half at 100 steps/s, the last 300 s at 200), not its average."""
+    run = tmp_path / "run"
+    _write(run, {"algo": "trpo", "regime": "partial", "steps": 200_000}, [(90_000, 1.0)])
+    times = range(0, 601, 60)
+    steps = [100 * t if t <= 300 else 30_000 + 200 * (t - 300) for t in times]
+    rows = ["time/time_elapsed,time/total_timesteps,time/fps"]
+    rows += [f"{t},{n},{n / max(t, 1)}" for t, n in zip(times, steps, strict=True)]
+    (run / "sb3" / "from-0").mkdir(parents=True)
+    (run / "sb3" / "from-0" / "progress.csv").write_text("\n".join(rows) + "\n")
+    with RunLock(run):
+        status = run_status(run)
+    assert status.rate == pytest.approx(200.0)
+    assert status.eta_s == pytest.approx((200_000 - 90_000) / 200.0)
+
+
 def test_the_command_lists_every_state_and_refuses_a_missing_path(finished_run, tmp_path, capsys):
     root = finished_run.parent.parent
     _write(root / "trpo-guided" / "seed0", {"algo": "trpo", "regime": "guided", "steps": 2000})

@@ -34,7 +34,7 @@ class RunStatus:
     step: int  # environment steps done, a student's teacher included
     budget: int  # the steps it will have done when finished
     last40: float | None  # the task's metric over the last 40 training episodes so far
-    rate: float | None  # steps per second of its current (or last) process
+    rate: float | None  # steps per second of its current (or last) process, recently
 
     @property
     def eta_s(self) -> float | None:
@@ -44,15 +44,34 @@ class RunStatus:
         return max(self.budget - self.step, 0) / self.rate
 
 
-def _last_row(path: Path) -> dict[str, str] | None:
-    """The last row of a CSV file (``None`` if it has none)."""
+def _rows(path: Path) -> list[dict[str, str]]:
+    """The rows of a CSV file (none if it does not exist)."""
     if not path.is_file():
-        return None
+        return []
     with path.open(newline="") as handle:
-        row = None
-        for row in csv.DictReader(handle):  # noqa: B007 (the last one is kept)
-            pass
-    return row
+        return list(csv.DictReader(handle))
+
+
+#: the window of a run's recent rate: its steps over (about) the last five minutes
+RATE_WINDOW_S = 300.0
+
+
+def _recent_rate(rows: list[dict[str, str]]) -> float | None:
+    """Steps per second of one process over its last :data:`RATE_WINDOW_S` seconds (SB3's
+    ``time/total_timesteps`` and ``time/time_elapsed``), its whole life if shorter, else its
+    ``time/fps``. Recent, so that an ETA follows what the machine does now."""
+    points = [
+        (_number(r.get("time/time_elapsed")), _number(r.get("time/total_timesteps"))) for r in rows
+    ]
+    points = [(t, n) for t, n in points if t is not None and n is not None]
+    if len(points) >= 2:
+        end_t, end_n = points[-1]
+        start_t, start_n = next(
+            (p for p in reversed(points[:-1]) if end_t - p[0] >= RATE_WINDOW_S), points[0]
+        )
+        if end_t > start_t:
+            return (end_n - start_n) / (end_t - start_t)
+    return _number(rows[-1].get("time/fps")) if rows else None
 
 
 def _number(text: str | None) -> float | None:
@@ -67,12 +86,13 @@ def _progress(folder: Path) -> tuple[int, float | None, float | None]:
     """Steps logged, the last-40 score and the newest process's rate of one training folder."""
     config = json.loads((folder / "config.json").read_text())
     metric = task_defaults(config.get("task", "")).metric
-    row = _last_row(folder / "progress.csv") or {}
+    rows = _rows(folder / "progress.csv")
+    row = rows[-1] if rows else {}
     step = int(_number(row.get("step")) or 0)
     last40 = _number(row.get(f"last40_{metric}"))
+    # each process logs into its own sb3/from-<step>/: the newest one is the current process
     segments = sorted((folder / "sb3").glob("from-*/progress.csv"), key=lambda p: p.stat().st_mtime)
-    # the newest process's own rate (SB3's fps counts from where that process began)
-    rate = _number((_last_row(segments[-1]) or {}).get("time/fps")) if segments else None
+    rate = _recent_rate(_rows(segments[-1])) if segments else None
     return step, last40, rate
 
 
