@@ -350,11 +350,11 @@ def against_partial_frame(
     the reference's partial runs (``against`` names the runs faced: ``partial``, or e.g.
     ``COPOS partial``).
 
-    One row per (task, algorithm, method, against) where both have finished runs: seeds, means, their
-    difference, P(X > Y), the two-sided Mann-Whitney p (:func:`mann_whitney_p`), that p
-    Holm-adjusted over every row of the table (the family of this report's comparisons),
-    Welch's p, and ``verdict``: ``above`` / ``below`` where the adjusted p is under ``alpha``,
-    else ``n.s.``. Unfinished runs are left out: a test compares final scores."""
+    One row per (task, algorithm, method, against) where both have finished runs: seeds,
+    means, their difference, P(X > Y), the two-sided Mann-Whitney p (:func:`mann_whitney_p`),
+    that p Holm-adjusted over every row of the table (the family of this report's
+    comparisons), Welch's p, and ``verdict``: ``above`` / ``below`` where the adjusted p is
+    under ``alpha``, else ``n.s.``. Unfinished runs are left out: a test compares final scores."""
     runs = _finished_scores(runset)
     rows = []
     for algo, regime, method, partial, against in _contenders(runs, reference):
