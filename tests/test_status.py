@@ -77,6 +77,26 @@ def test_a_students_own_teacher_counts_in_its_steps_and_budget(tmp_path):
     assert lines[-1] == "1 run: 1 stopped"  # the teacher is part of its student's run
 
 
+def test_a_student_whose_own_teacher_trains_is_one_run_before_its_config_exists(tmp_path):
+    """``grl train`` writes a student's config.json once its own teacher is done: until then
+    the folder holds the teacher alone (which holds the lock), and status names the student's
+    folder, with the teacher's steps and budget said to be the teacher's."""
+    student = tmp_path / "runs" / "copos-distill" / "seed2"
+    _write(student / "teacher", {"algo": "copos", "regime": "full", "steps": 3000},
+           [(600, 1.0)], fps=2.0)  # fmt: skip
+    with RunLock(student / "teacher"):
+        status = run_status(student)
+        lines = status_report([tmp_path / "runs"])
+    assert (status.state, status.teacher_only, status.step, status.budget) == (
+        "running", True, 600, 3000
+    )
+    assert lines[0].startswith("copos-distill/seed2  running (process ")
+    assert "600/3,000 steps (20%) of its own teacher (the student's come after)" in lines[0]
+    assert "teacher done in about 20 min" in lines[0]
+    assert lines[-1] == "1 run: 1 running"
+    assert run_status(student).state == "stopped"  # the lock released, progress kept
+
+
 def test_the_rate_is_the_recent_one(tmp_path):
     """The ETA follows the machine now: the rate over the last five minutes of the current
     process (its first half at 100 steps/s, the last 300 s at 200), not its average."""

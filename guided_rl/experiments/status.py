@@ -35,6 +35,7 @@ class RunStatus:
     budget: int  # the steps it will have done when finished
     last40: float | None  # the task's metric over the last 40 training episodes so far
     rate: float | None  # steps per second of its current (or last) process, recently
+    teacher_only: bool = False  # step and budget are its own teacher's: the student not yet set
 
     @property
     def eta_s(self) -> float | None:
@@ -96,9 +97,25 @@ def _progress(folder: Path) -> tuple[int, float | None, float | None]:
     return step, last40, rate
 
 
+def _teacher_first(folder: Path) -> RunStatus:
+    """A student whose own teacher trains: ``grl train`` writes the student's ``config.json``
+    once its teacher is done, so until then the folder holds the teacher alone, which holds
+    the lock, and the budget known is the teacher's (the student's comes on top)."""
+    teacher = folder / TEACHER_FOLDER
+    steps = int(json.loads((teacher / "config.json").read_text()).get("steps") or 0)
+    holder = is_locked(teacher)
+    step, last40, rate = _progress(teacher)
+    progressed = step or (teacher / "checkpoint.pkl").is_file()
+    state = "running" if holder else "stopped" if progressed else "not started"
+    return RunStatus(folder, state, holder, "teacher", step, steps, last40, rate, teacher_only=True)
+
+
 def run_status(folder: str | Path) -> RunStatus:
-    """The state of the run in ``folder`` (a folder with a ``config.json``)."""
+    """The state of the run in ``folder`` (a folder with a ``config.json``, or a student's
+    folder that holds only its own teacher so far)."""
     folder = Path(folder)
+    if not (folder / "config.json").is_file():
+        return _teacher_first(folder)
     config = json.loads((folder / "config.json").read_text())
     steps = int(config.get("steps") or 0)
     own_teacher = int(config.get("teacher_steps") or 0) if not config.get("teacher") else 0
@@ -132,22 +149,23 @@ def find_run_folders(paths: list[str | Path]) -> list[Path]:
         path = Path(raw)
         if not path.exists():
             raise ValueError(f"run path does not exist: {path}")
-        if (path / "config.json").is_file():
+        if (path / "config.json").is_file() or (path / TEACHER_FOLDER / "config.json").is_file():
             found.add(path)
             continue
         for config in path.rglob("config.json"):
             folder = config.parent
-            own_teacher = (
-                folder.name == TEACHER_FOLDER and (folder.parent / "config.json").is_file()
-            )
-            if ".sweep" not in folder.relative_to(path).parts and not own_teacher:
-                found.add(folder)
+            if ".sweep" in folder.relative_to(path).parts:
+                continue
+            # a student's own teacher is part of its student's run, configured or not yet
+            found.add(folder.parent if folder.name == TEACHER_FOLDER else folder)
     if not found:
         raise ValueError(f"no run folder (with a config.json) under {', '.join(map(str, paths))}")
     return sorted(found)
 
 
 def _duration(seconds: float) -> str:
+    if seconds < 60:
+        return "a minute"
     minutes = int(round(seconds / 60))
     return f"{minutes // 60}h{minutes % 60:02d}" if minutes >= 60 else f"{minutes} min"
 
@@ -157,15 +175,19 @@ def status_line(status: RunStatus, root: Path | None = None) -> str:
     name = status.path.relative_to(root) if root is not None else status.path
     share = status.step / status.budget if status.budget else 0.0
     state = status.state + (f" ({status.holder})" if status.holder else "")
-    parts = [f"{name}", state, f"{status.step:,}/{status.budget:,} steps ({share:.0%})"]
-    if status.phase:
-        parts.append(f"its {status.phase} training")
+    steps = f"{status.step:,}/{status.budget:,} steps ({share:.0%})"
+    if status.teacher_only:
+        steps += " of its own teacher (the student's come after)"
+    elif status.phase:
+        steps += f", its {status.phase} training"
+    parts = [f"{name}", state, steps]
     if status.last40 is not None:
         parts.append(f"last-40 {status.last40:.2f}")
     if status.rate:
         parts.append(f"{status.rate:,.0f} steps/s")
     if status.eta_s is not None:
-        parts.append(f"done in about {_duration(status.eta_s)}")
+        done = "teacher done" if status.teacher_only else "done"
+        parts.append(f"{done} in about {_duration(status.eta_s)}")
     return "  ".join(parts)
 
 
