@@ -94,6 +94,7 @@ def test_a_student_whose_own_teacher_trains_is_one_run_before_its_config_exists(
     assert "600/3,000 steps (20%) of its own teacher (the student's come after)" in lines[0]
     assert "teacher done in about 20 min" in lines[0]
     assert lines[-1] == "1 run: 1 running"
+    assert status_report([student])[0].startswith(f"{student}  stopped")  # the run itself
     assert run_status(student).state == "stopped"  # the lock released, progress kept
 
 

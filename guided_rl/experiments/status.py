@@ -194,8 +194,8 @@ def status_line(status: RunStatus, root: Path | None = None) -> str:
 def status_report(paths: list[str | Path]) -> list[str]:
     """``grl status``'s lines: one per run folder under ``paths``, then the count per state."""
     folders = find_run_folders(paths)
-    one_tree = len(paths) == 1 and not (Path(paths[0]) / "config.json").is_file()
-    root = Path(paths[0]) if one_tree else None
+    # one tree of runs: its runs named relative to it (a run given itself keeps its path)
+    root = Path(paths[0]) if len(paths) == 1 and Path(paths[0]) not in folders else None
     statuses = [run_status(folder) for folder in folders]
     lines = [status_line(s, root) for s in statuses]
     counts: dict[str, int] = {}
