@@ -51,6 +51,7 @@ from guided_rl.analysis.summary import (
 from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_label
 from guided_rl.methods import BASELINE_METHOD, REGIMES
+from guided_rl.suggest import did_you_mean
 
 __all__ = [
     "against_partial_frame",
@@ -1046,8 +1047,10 @@ def _reference_algo(runs: pd.DataFrame, reference: str) -> str:
     }
     algo = keys.get(str(reference).lower())
     if algo is None:
+        hint = did_you_mean(str(reference).lower(), sorted(keys))
         raise ValueError(
-            f"--reference {reference}: not an algorithm (one of {', '.join(sorted(ALGORITHMS))})"
+            f"--reference {reference}: not an algorithm{hint} "
+            f"(one of {', '.join(sorted(ALGORITHMS))})"
         )
     finished = runs[runs["finished"].astype(bool)]
     if not ((finished["algo"] == algo) & (finished["regime"] == BASELINE_METHOD)).any():

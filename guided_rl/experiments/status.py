@@ -83,9 +83,13 @@ def _number(text: str | None) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _progress(folder: Path) -> tuple[int, float | None, float | None]:
-    """Steps logged, the last-40 score and the newest process's rate of one training folder."""
-    config = json.loads((folder / "config.json").read_text())
+def _config(folder: Path) -> dict:
+    return json.loads((folder / "config.json").read_text())
+
+
+def _progress(folder: Path, config: dict) -> tuple[int, float | None, float | None]:
+    """Steps logged, the last-40 score and the newest process's rate of one training folder
+    (``config``: its config.json)."""
     metric = task_defaults(config.get("task", "")).metric
     rows = _rows(folder / "progress.csv")
     row = rows[-1] if rows else {}
@@ -102,9 +106,10 @@ def _teacher_first(folder: Path) -> RunStatus:
     once its teacher is done, so until then the folder holds the teacher alone, which holds
     the lock, and the budget known is the teacher's (the student's comes on top)."""
     teacher = folder / TEACHER_FOLDER
-    steps = int(json.loads((teacher / "config.json").read_text()).get("steps") or 0)
+    config = _config(teacher)
+    steps = int(config.get("steps") or 0)
     holder = is_locked(teacher)
-    step, last40, rate = _progress(teacher)
+    step, last40, rate = _progress(teacher, config)
     progressed = step or (teacher / "checkpoint.pkl").is_file()
     state = "running" if holder else "stopped" if progressed else "not started"
     return RunStatus(folder, state, holder, "teacher", step, steps, last40, rate, teacher_only=True)
@@ -116,7 +121,7 @@ def run_status(folder: str | Path) -> RunStatus:
     folder = Path(folder)
     if not (folder / "config.json").is_file():
         return _teacher_first(folder)
-    config = json.loads((folder / "config.json").read_text())
+    config = _config(folder)
     steps = int(config.get("steps") or 0)
     own_teacher = int(config.get("teacher_steps") or 0) if not config.get("teacher") else 0
     holder = is_locked(folder)
@@ -126,9 +131,9 @@ def run_status(folder: str | Path) -> RunStatus:
     if own_teacher and not (teacher / "summary.json").is_file() and not finished:
         phase = "teacher"
         if (teacher / "config.json").is_file():
-            step, last40, rate = _progress(teacher)
+            step, last40, rate = _progress(teacher, _config(teacher))
     else:
-        step, last40, rate = _progress(folder)
+        step, last40, rate = _progress(folder, config)
         step += own_teacher
     if finished:
         state = "finished"
