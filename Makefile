@@ -52,8 +52,10 @@ $(VENV)/.installed-docs: pyproject.toml | $(BIN)/python
 docs: $(VENV)/.installed-docs
 	$(BIN)/mkdocs build --strict
 
+# Lint and formatting (ruff's formatter at the line length of pyproject.toml).
 check: $(VENV)/.installed-dev
 	$(BIN)/ruff check guided_rl tests benchmarks
+	$(BIN)/ruff format --check guided_rl tests benchmarks
 
 clean:
 	rm -rf $(VENV) build site *.egg-info .pytest_cache

@@ -39,18 +39,33 @@ def make_env(seed: int, env_id: str | None = None):
     def factory():
         return HistoryObservation(gym.make("guided_rl/Hopper-POMDP-v0"), length=5)
 
-    return make_vec_env(factory, n_envs=1, seed=seed), "guided_rl/Hopper-POMDP-v0 + HistoryObservation(5)"
+    name = "guided_rl/Hopper-POMDP-v0 + HistoryObservation(5)"
+    return make_vec_env(factory, n_envs=1, seed=seed), name
 
 
-def time_algo(algo: str, iterations: int, n_steps: int, seed: int, mode: str, env_id: str | None = None) -> float:
+def time_algo(
+    algo: str, iterations: int, n_steps: int, seed: int, mode: str, env_id: str | None = None
+) -> float:
     env, _ = make_env(seed, env_id)
     if algo == "COPOS":
-        model = COPOS("MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode)  # 2x32 tanh by default
+        # 2x32 tanh by default
+        model = COPOS("MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode)
     else:
         model = TRPO(
-            "MlpPolicy", env, n_steps=n_steps, seed=seed, target_kl=0.01, cg_max_steps=10, cg_damping=0.1,
-            gae_lambda=0.98, n_critic_updates=5, batch_size=64, learning_rate=1e-3,
-            line_search_shrinking_factor=0.5, line_search_max_iter=10, policy_kwargs=NET,
+            "MlpPolicy",
+            env,
+            n_steps=n_steps,
+            seed=seed,
+            target_kl=0.01,
+            cg_max_steps=10,
+            cg_damping=0.1,
+            gae_lambda=0.98,
+            n_critic_updates=5,
+            batch_size=64,
+            learning_rate=1e-3,
+            line_search_shrinking_factor=0.5,
+            line_search_max_iter=10,
+            policy_kwargs=NET,
         )
     start = time.perf_counter()
     model.learn(iterations * n_steps)
@@ -60,18 +75,28 @@ def time_algo(algo: str, iterations: int, n_steps: int, seed: int, mode: str, en
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--iterations", type=int, default=3, help="iterations (batches) per algorithm")
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument(
+        "--iterations", type=int, default=3, help="iterations (batches) per algorithm"
+    )
     parser.add_argument("--n-steps", type=int, default=2000)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--mode", default="faithful", choices=["faithful", "safe"])
-    parser.add_argument("--env", default=None, help="Gym id to time instead of Hopper-POMDP + history")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 = fair on a shared machine)")
+    parser.add_argument(
+        "--env", default=None, help="Gym id to time instead of Hopper-POMDP + history"
+    )
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads (1 = fair on a shared machine)"
+    )
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     warnings.filterwarnings("ignore", message=".*mini-batch size.*")  # 2000 % 64 != 0 in TRPO
     _, name = make_env(args.seed, args.env)
-    print(f"env: {name}; n_steps={args.n_steps}; iterations={args.iterations}; torch threads={args.threads}")
+    print(
+        f"env: {name}; n_steps={args.n_steps}; iterations={args.iterations}; torch threads={args.threads}"
+    )
     rates = {}
     for algo in ("TRPO", "COPOS"):
         rates[algo] = time_algo(algo, args.iterations, args.n_steps, args.seed, args.mode, args.env)

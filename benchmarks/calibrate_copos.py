@@ -26,17 +26,37 @@ from guided_rl import COPOS
 
 def make_model(algo: str, env, n_steps: int, seed: int, mode: str, entropy_bound="thesis"):
     if algo == "copos":
-        return COPOS("MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode, entropy_bound=entropy_bound)
+        return COPOS(
+            "MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode, entropy_bound=entropy_bound
+        )
     return TRPO(
-        "MlpPolicy", env, n_steps=n_steps, seed=seed, target_kl=0.01, cg_max_steps=10, cg_damping=0.1,
-        gae_lambda=0.98, n_critic_updates=5, batch_size=64, learning_rate=1e-3,
-        line_search_shrinking_factor=0.5, line_search_max_iter=10,
+        "MlpPolicy",
+        env,
+        n_steps=n_steps,
+        seed=seed,
+        target_kl=0.01,
+        cg_max_steps=10,
+        cg_damping=0.1,
+        gae_lambda=0.98,
+        n_critic_updates=5,
+        batch_size=64,
+        learning_rate=1e-3,
+        line_search_shrinking_factor=0.5,
+        line_search_max_iter=10,
         policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[32, 32]), activation_fn=nn.Tanh),
     )
 
 
-def run(env_id: str, algo: str, steps: int, n_steps: int, seed: int, mode: str, last: int = 40,
-        entropy_bound="thesis") -> dict:
+def run(
+    env_id: str,
+    algo: str,
+    steps: int,
+    n_steps: int,
+    seed: int,
+    mode: str,
+    last: int = 40,
+    entropy_bound="thesis",
+) -> dict:
     th.set_num_threads(1)
     env = make_vec_env(env_id, n_envs=1, seed=seed)
     model = make_model(algo, env, n_steps, seed, mode, entropy_bound)
@@ -44,8 +64,15 @@ def run(env_id: str, algo: str, steps: int, n_steps: int, seed: int, mode: str, 
     model.learn(steps)
     returns = env.envs[0].get_episode_rewards()  # Monitor
     out = {
-        "env": env_id, "algo": algo, "mode": mode if algo == "copos" else None, "seed": seed, "steps": steps,
-        "n_steps": n_steps, "last40": float(np.mean(returns[-last:])), "first40": float(np.mean(returns[:last])), "episodes": len(returns),
+        "env": env_id,
+        "algo": algo,
+        "mode": mode if algo == "copos" else None,
+        "seed": seed,
+        "steps": steps,
+        "n_steps": n_steps,
+        "last40": float(np.mean(returns[-last:])),
+        "first40": float(np.mean(returns[:last])),
+        "episodes": len(returns),
         "seconds": round(time.time() - t0, 1),
     }
     if algo == "copos":
@@ -55,21 +82,34 @@ def run(env_id: str, algo: str, steps: int, n_steps: int, seed: int, mode: str, 
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--env", default="CartPole-v1")
     parser.add_argument("--steps", type=int, default=150_000)
     parser.add_argument("--n-steps", type=int, default=2048)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--algos", nargs="+", default=["copos", "trpo"])
     parser.add_argument("--mode", default="faithful", choices=["faithful", "safe"])
-    parser.add_argument("--entropy-bound", default="thesis",
-                        help="COPOS entropy bound: 'thesis' (default), 'auto', 'none' (off) or a float")
+    parser.add_argument(
+        "--entropy-bound",
+        default="thesis",
+        help="COPOS entropy bound: 'thesis' (default), 'auto', 'none' (off) or a float",
+    )
     args = parser.parse_args()
     eb = args.entropy_bound
     entropy_bound = None if eb == "none" else eb if eb in ("thesis", "auto") else float(eb)
     for seed in args.seeds:
         for algo in args.algos:
-            out = run(args.env, algo, args.steps, args.n_steps, seed, args.mode, entropy_bound=entropy_bound)
+            out = run(
+                args.env,
+                algo,
+                args.steps,
+                args.n_steps,
+                seed,
+                args.mode,
+                entropy_bound=entropy_bound,
+            )
             print(json.dumps(out), flush=True)
 
 

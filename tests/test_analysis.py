@@ -470,7 +470,10 @@ def test_every_two_methods_are_tested_against_each_other_task_by_task(tmp_path):
     level = table.loc[("asymmetric", "distill")]
     assert level["other_seeds"] == 5  # the unfinished distill seed is not tested
     want = sps.mannwhitneyu(
-        [6.0, 7.0, 8.0, 9.0, 10.0], [6.5, 7.5, 8.5, 9.5, 10.5], alternative="two-sided", method="exact"
+        [6.0, 7.0, 8.0, 9.0, 10.0],
+        [6.5, 7.5, 8.5, 9.5, 10.5],
+        alternative="two-sided",
+        method="exact",
     )
     assert level["mann_whitney_p"] == pytest.approx(want.pvalue) and level["verdict"] == "n.s."
     assert level["p_improvement"] == pytest.approx(10 / 25)
@@ -577,10 +580,15 @@ def test_two_point_reading_and_the_escape_count_by_hand():
     assert (round(share, 3), round(value, 2)) == (0.326, 12.8)
     # mixing runs at the trap and at v with that share gives back the cell's mean and spread
     n_escaped = 10_000
-    runs = np.r_[np.full(round(n_escaped * (1 - share) / share), 10 * 0.95**3), np.full(n_escaped, value)]
+    runs = np.r_[
+        np.full(round(n_escaped * (1 - share) / share), 10 * 0.95**3), np.full(n_escaped, value)
+    ]
     assert runs.mean() == pytest.approx(9.95, abs=1e-3)
     assert runs.std() == pytest.approx(0.28 * 50**0.5, abs=1e-3)
-    assert two_point_reading(8.5, 0.2, 50, 10 * 0.95**3) == (0.0, pytest.approx(float("nan"), nan_ok=True))
+    assert two_point_reading(8.5, 0.2, 50, 10 * 0.95**3) == (
+        0.0,
+        pytest.approx(float("nan"), nan_ok=True),
+    )
     # 0 of 9 under that share: (1 - share)^9; 3 of 3 under 0.5: 0.125
     assert escape_count_p(0, 9, share) == ("as few", pytest.approx((1 - share) ** 9))
     assert escape_count_p(3, 3, 0.5) == ("as many", pytest.approx(0.125))
@@ -610,7 +618,15 @@ def test_report_tests_each_cells_escapes_from_the_trap_against_the_thesis(tmp_pa
     assert (row["seeds"], row["escaped"], row["side"]) == (4, 1, "as few")
     assert (row["thesis_share"], row["p"]) == (pytest.approx(share), pytest.approx(p))
     # a task without a trap has no such table
-    make_run(tmp_path, "h", "guided_rl/Hopper-POMDP-v0", "copos", "partial", 0, returns=np.full(50, 900.0))
+    make_run(
+        tmp_path,
+        "h",
+        "guided_rl/Hopper-POMDP-v0",
+        "copos",
+        "partial",
+        0,
+        returns=np.full(50, 900.0),
+    )
     text = build_report([tmp_path / "h"], tmp_path / "out2", n_boot=50).read_text()
     assert "Escaping the trap" not in text
     assert not (tmp_path / "out2" / "escapes.csv").exists()
@@ -680,7 +696,12 @@ def test_every_run_listed_with_its_evaluation(tmp_path):
         json.dumps({**summary, "wall_time_s": 90.0, "resumed_from_step": 3000})
     )
     config = json.loads((done / "config.json").read_text())
-    system = {"git_commit": "1234abcdef", "mujoco": "3.1.6", "numpy": "1.26.4", "torch": "2.13.0+cpu"}
+    system = {
+        "git_commit": "1234abcdef",
+        "mujoco": "3.1.6",
+        "numpy": "1.26.4",
+        "torch": "2.13.0+cpu",
+    }
     config["_meta"] = {**config["_meta"], "system": system}
     (done / "config.json").write_text(json.dumps(config))
     # Two evaluations; only the last (step 400) counts, in the task's metric (discounted).
@@ -939,7 +960,9 @@ def test_a_reference_algorithm_s_partial_runs_are_faced_by_every_other_algorithm
     assert "partial>COPOS partial" in set(aggregate["regime"])
     text = path.read_text()
     assert "| RecurrentPPO | P(partial > COPOS partial) | 1.000 |" in text
-    assert "| RockSample(4,4) | RecurrentPPO | partial | 8.00 (5) | COPOS partial: 3.00 (5) |" in text
+    assert (
+        "| RockSample(4,4) | RecurrentPPO | partial | 8.00 (5) | COPOS partial: 3.00 (5) |" in text
+    )
 
     build_report([tmp_path], tmp_path / "plain", n_boot=50)
     plain = pd.read_csv(tmp_path / "plain" / "against_partial.csv")

@@ -19,16 +19,41 @@ TINY = ["--algo", "trpo", "--set", "n_steps=200", "--n-envs", "2", "--eval-episo
 def test_a_users_module_task_trains_guided(tmp_path):
     out = tmp_path / "beacon"
     task = "tests.user_env:user-test/Beacon-v0"
-    assert main(["train", "--task", task, "--regime", "guided", "--steps", "800", *TINY,
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "--task",
+                task,
+                "--regime",
+                "guided",
+                "--steps",
+                "800",
+                *TINY,
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert json.loads((out / "config.json").read_text())["task"] == task
     assert json.loads((out / "summary.json").read_text())["steps"] == 800
 
 
 def test_hide_makes_a_task_of_a_gymnasium_id_and_config_reruns_it(tmp_path):
     out = tmp_path / "hopper"
-    argv = ["train", "--task", "Hopper-v5", "--hide", "2-6", "--regime", "guided",
-            "--steps", "800", *TINY]
+    argv = [
+        "train",
+        "--task",
+        "Hopper-v5",
+        "--hide",
+        "2-6",
+        "--regime",
+        "guided",
+        "--steps",
+        "800",
+        *TINY,
+    ]
     assert main([*argv, "--out", str(out)]) == 0
     config = TrainConfig.load(out / "config.json")
     assert config.hide == "2-6"
@@ -41,8 +66,9 @@ def test_hide_makes_a_task_of_a_gymnasium_id_and_config_reruns_it(tmp_path):
     again = tmp_path / "again"
     assert main(["train", "--config", str(out / "config.json"), "--out", str(again)]) == 0
     first = np.loadtxt(out / "episodes.csv", delimiter=",", skiprows=1)
-    np.testing.assert_array_equal(np.loadtxt(again / "episodes.csv", delimiter=",", skiprows=1),
-                                  first)
+    np.testing.assert_array_equal(
+        np.loadtxt(again / "episodes.csv", delimiter=",", skiprows=1), first
+    )
 
 
 def test_noise_makes_a_noisy_task(tmp_path):
@@ -56,8 +82,10 @@ def test_noise_makes_a_noisy_task(tmp_path):
     "extra, message",
     [
         (["--task", "no_such_module:Env-v0"], "cannot import module 'no_such_module'"),
-        (["--task", "tests.user_env:user-test/Becon-v0"],
-         "registers no env 'user-test/Becon-v0' (did you mean 'user-test/Beacon-v0'?)"),
+        (
+            ["--task", "tests.user_env:user-test/Becon-v0"],
+            "registers no env 'user-test/Becon-v0' (did you mean 'user-test/Beacon-v0'?)",
+        ),
         (["--task", "Hopper-v5", "--hide", "2-11"], "hidden index 11 is out of range"),
         (["--task", "Hopper-v5", "--hide", "two"], "'two' is not a dim or an inclusive range"),
         (["--task", "Hopper-v5", "--regime", "guided"], 'gives no info["full_obs"]'),

@@ -126,7 +126,9 @@ def test_algorithm_styles_pick_the_class():
 
 
 def test_ppo_scales_rewards_and_logs_them_unscaled():
-    model = BaselinesPPO("MlpPolicy", LinearReward(reward_scale=1000.0), n_steps=256, batch_size=64, seed=0)
+    model = BaselinesPPO(
+        "MlpPolicy", LinearReward(reward_scale=1000.0), n_steps=256, batch_size=64, seed=0
+    )
     model.learn(512)
     stored = np.abs(model.rollout_buffer.rewards)
     assert stored.max() <= 10.0  # clipped, scaled by the running return std
@@ -173,7 +175,9 @@ def test_ppo2_value_loss_takes_the_larger_of_the_clipped_and_unclipped_errors():
     expected = 0.5 * (0.64 + 1.0 + 2.25) / 3
     assert ppo2_value_loss(values, old, returns, 0.2).item() == pytest.approx(expected)
     # With a clip that never binds it is half the squared error.
-    assert ppo2_value_loss(values, old, returns, 10.0).item() == pytest.approx(0.5 * (0.25 + 1 + 2.25) / 3)
+    assert ppo2_value_loss(values, old, returns, 10.0).item() == pytest.approx(
+        0.5 * (0.25 + 1 + 2.25) / 3
+    )
 
 
 class _BeforeTrain(BaseCallback):
@@ -212,8 +216,13 @@ def _replay_ppo2_epochs(model: BaselinesPPO, before: _BeforeTrain, value_loss) -
 
 def test_ppo_takes_ppo2s_minibatch_steps():
     model = BaselinesPPO(
-        "MlpPolicy", LinearReward(reward_scale=30.0), n_steps=128, batch_size=32, n_epochs=4,
-        learning_rate=3e-3, seed=0,
+        "MlpPolicy",
+        LinearReward(reward_scale=30.0),
+        n_steps=128,
+        batch_size=32,
+        n_epochs=4,
+        learning_rate=3e-3,
+        seed=0,
     )
     before = _BeforeTrain()
     model.learn(128, callback=before)
@@ -239,9 +248,27 @@ def test_ppo_takes_ppo2s_minibatch_steps():
 def test_saved_model_acts_the_same_after_loading(tmp_path, algo):
     """The filter's statistics travel in model.zip: the loaded model's actions are identical."""
     out = tmp_path / algo
-    cmd = [sys.executable, "-m", "guided_rl.cli", "train", "--task", "guided_rl/Hopper-POMDP-v0",
-           "--algo", algo, "--regime", "partial", "--steps", "768", "--seed", "0", "--out", str(out),
-           "--set", "n_steps=256", *(["--set", "batch_size=64"] if algo == "ppo" else [])]
+    cmd = [
+        sys.executable,
+        "-m",
+        "guided_rl.cli",
+        "train",
+        "--task",
+        "guided_rl/Hopper-POMDP-v0",
+        "--algo",
+        algo,
+        "--regime",
+        "partial",
+        "--steps",
+        "768",
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--set",
+        "n_steps=256",
+        *(["--set", "batch_size=64"] if algo == "ppo" else []),
+    ]
     subprocess.run(cmd, check=True, capture_output=True)
     meta = json.loads((out / "config.json").read_text())["_meta"]
     assert meta["baseline_style"] == "baselines"
@@ -250,7 +277,11 @@ def test_saved_model_acts_the_same_after_loading(tmp_path, algo):
     model = cls.load(out / "model.zip", device="cpu")
     filt = model.policy.features_extractor
     assert float(filt.obs_count) > 512  # trained statistics, not the initial ones
-    obs = np.random.default_rng(0).normal(size=(32, *model.observation_space.shape)).astype(np.float32)
+    obs = (
+        np.random.default_rng(0)
+        .normal(size=(32, *model.observation_space.shape))
+        .astype(np.float32)
+    )
     first, _ = model.predict(obs, deterministic=True)
     again, _ = cls.load(out / "model.zip", device="cpu").predict(obs, deterministic=True)
     np.testing.assert_array_equal(first, again)
@@ -272,8 +303,13 @@ def test_terminal_truncation_does_not_bootstrap(tmp_path):
     stored = {}
     for truncation in ("bootstrap", "terminal"):
         config = TrainConfig(
-            task="guided_rl/RockSample-4-4-v0", algo="trpo", regime="partial", steps=400,
-            truncation=truncation, algo_kwargs={"n_steps": 400}, env_kwargs={"max_episode_steps": 5},
+            task="guided_rl/RockSample-4-4-v0",
+            algo="trpo",
+            regime="partial",
+            steps=400,
+            truncation=truncation,
+            algo_kwargs={"n_steps": 400},
+            env_kwargs={"max_episode_steps": 5},
         )
         venv, model, *_ = build(config)
         model.learn(400)

@@ -46,7 +46,9 @@ class OneStateBandit(gym.Env):
     def __init__(self, discrete: bool = True):
         self.discrete = discrete
         self.observation_space = spaces.Box(0.0, 2.0, shape=(1,), dtype=np.float32)
-        self.action_space = spaces.Discrete(5) if discrete else spaces.Box(-10, 10, shape=(1,), dtype=np.float32)
+        self.action_space = (
+            spaces.Discrete(5) if discrete else spaces.Box(-10, 10, shape=(1,), dtype=np.float32)
+        )
         self.q = np.array([1.0, 0.5, 0.0, 0.0, 0.0])
 
     def reset(self, *, seed=None, options=None):
@@ -54,7 +56,11 @@ class OneStateBandit(gym.Env):
         return np.ones(1, dtype=np.float32), {}
 
     def step(self, action):
-        r = float(self.q[int(action)]) if self.discrete else float(-((np.asarray(action).reshape(-1)[0] - 1.0) ** 2))
+        r = (
+            float(self.q[int(action)])
+            if self.discrete
+            else float(-((np.asarray(action).reshape(-1)[0] - 1.0) ** 2))
+        )
         return np.ones(1, dtype=np.float32), r, True, False, {}
 
 
@@ -77,8 +83,12 @@ def test_rejects_unsupported_action_space():
 
 @pytest.mark.parametrize(
     "kwargs,match",
-    [(dict(mode="fathful"), "mode"), (dict(use_sde=True), "gSDE"), (dict(entropy_bound="atuo"), "entropy_bound"),
-     (dict(entropy_bound=-1.0), "entropy_bound")],
+    [
+        (dict(mode="fathful"), "mode"),
+        (dict(use_sde=True), "gSDE"),
+        (dict(entropy_bound="atuo"), "entropy_bound"),
+        (dict(entropy_bound=-1.0), "entropy_bound"),
+    ],
 )
 def test_rejects_bad_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -88,8 +98,16 @@ def test_rejects_bad_arguments(kwargs, match):
 def test_thesis_defaults():
     m = COPOS("MlpPolicy", "CartPole-v1")
     assert (m.target_kl, m.cg_max_steps, m.cg_damping, m.fisher_subsample) == (0.01, 10, 0.1, 5)
-    assert (m.gamma, m.gae_lambda, m.n_critic_updates, m.batch_size, m.learning_rate) == (0.99, 0.98, 5, 64, 1e-3)
-    assert m.mode == "faithful" and m.entropy_bound_spec == 0.01 and m.resolved_entropy_bound == 0.01
+    assert (m.gamma, m.gae_lambda, m.n_critic_updates, m.batch_size, m.learning_rate) == (
+        0.99,
+        0.98,
+        5,
+        64,
+        1e-3,
+    )
+    assert (
+        m.mode == "faithful" and m.entropy_bound_spec == 0.01 and m.resolved_entropy_bound == 0.01
+    )
     assert COPOS("MlpPolicy", "Pendulum-v1").entropy_bound_spec == "auto"
     assert m.policy.net_arch == {"pi": [32, 32], "vf": [32, 32]}
 
@@ -119,8 +137,19 @@ def test_learn_logs_save_load(env_id, mode, tmp_path):
     import pandas as pd
 
     log = pd.read_csv(tmp_path / "progress.csv")
-    for key in ["kl", "entropy_before", "entropy_after", "eta", "omega", "dual_success", "search_accepted",
-                "surrogate_gain", "value_loss", "mode", "entropy_bound"]:
+    for key in [
+        "kl",
+        "entropy_before",
+        "entropy_after",
+        "eta",
+        "omega",
+        "dual_success",
+        "search_accepted",
+        "surrogate_gain",
+        "value_loss",
+        "mode",
+        "entropy_bound",
+    ]:
         assert f"train/{key}" in log.columns, key
     assert set(log["train/mode"].dropna()) == {mode}
     assert isinstance(m.last_entropy, float) and math.isfinite(m.last_entropy)
@@ -129,7 +158,9 @@ def test_learn_logs_save_load(env_id, mode, tmp_path):
     assert loaded.mode == mode
     assert th.equal(loaded.policy.obs_count, m.policy.obs_count)
     obs = m.env.observation_space.sample()
-    np.testing.assert_allclose(loaded.predict(obs, deterministic=True)[0], m.predict(obs, deterministic=True)[0])
+    np.testing.assert_allclose(
+        loaded.predict(obs, deterministic=True)[0], m.predict(obs, deterministic=True)[0]
+    )
 
 
 def test_same_seed_same_result():
@@ -155,7 +186,12 @@ def test_several_envs():
 def _bandit_run(entropy_bound, iters=8, seed=0):
     rec = Recorder()
     m = COPOS(
-        "MlpPolicy", OneStateBandit(), n_steps=2000, seed=seed, entropy_bound=entropy_bound, mode="safe",
+        "MlpPolicy",
+        OneStateBandit(),
+        n_steps=2000,
+        seed=seed,
+        entropy_bound=entropy_bound,
+        mode="safe",
         policy_kwargs=dict(net_arch=dict(pi=[], vf=[]), obs_filter=False),
     )
     m.learn(2000 * iters, callback=rec)
@@ -174,14 +210,19 @@ def test_sampled_softmax_bandit():
     probs = th.softmax(m.policy.head.theta.detach()[0], dim=-1).numpy()
     assert probs @ OneStateBandit().q > 0.4  # J rises from 0.3
     kl_only, _ = _bandit_run(None)
-    assert kl_only[-1]["entropy_after"] < infos[-1]["entropy_after"] - 0.05  # entropy bound is wired
+    # the entropy bound is wired
+    assert kl_only[-1]["entropy_after"] < infos[-1]["entropy_after"] - 0.05
 
 
 # --------------------------------------------------------------------------- item 12
 def test_gaussian_bandit_entropy_equality():
     rec = Recorder()
     m = COPOS(
-        "MlpPolicy", OneStateBandit(discrete=False), n_steps=2000, seed=0, entropy_bound=0.01,
+        "MlpPolicy",
+        OneStateBandit(discrete=False),
+        n_steps=2000,
+        seed=0,
+        entropy_bound=0.01,
         policy_kwargs=dict(net_arch=dict(pi=[], vf=[]), obs_filter=False),
     )
     mean0 = float(m.policy.head.ktprec.detach()[0, 0] / m.policy.head.prec.detach()[0])

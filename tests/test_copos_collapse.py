@@ -47,7 +47,13 @@ class Bandit(gym.Env):
 def _one_update(mode: str, p_best: float):
     """One COPOS iteration (batch 2000, hidden layers 8x8) from a policy with π(best) = p_best."""
     m = COPOS(
-        "MlpPolicy", Bandit(), n_steps=2000, seed=0, mode=mode, entropy_bound=0.01, target_kl=EPS,
+        "MlpPolicy",
+        Bandit(),
+        n_steps=2000,
+        seed=0,
+        mode=mode,
+        entropy_bound=0.01,
+        target_kl=EPS,
         policy_kwargs=dict(net_arch=[8, 8], obs_filter=False),
     )
     pol = m.policy

@@ -75,8 +75,16 @@ def test_discrete_dual_gradient_matches_finite_differences(seed):
         _, grad = discrete_dual(eta, omega, inp, EPS, BETA)
         h = 1e-6
         fd = [
-            (discrete_dual(eta + h, omega, inp, EPS, BETA)[0] - discrete_dual(eta - h, omega, inp, EPS, BETA)[0]) / (2 * h),
-            (discrete_dual(eta, omega + h, inp, EPS, BETA)[0] - discrete_dual(eta, omega - h, inp, EPS, BETA)[0]) / (2 * h),
+            (
+                discrete_dual(eta + h, omega, inp, EPS, BETA)[0]
+                - discrete_dual(eta - h, omega, inp, EPS, BETA)[0]
+            )
+            / (2 * h),
+            (
+                discrete_dual(eta, omega + h, inp, EPS, BETA)[0]
+                - discrete_dual(eta, omega - h, inp, EPS, BETA)[0]
+            )
+            / (2 * h),
         ]
         np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9)
 
@@ -92,15 +100,25 @@ def test_gaussian_dual_gradient_matches_finite_differences(seed):
         _, grad = gaussian_dual(eta, omega, inp, EPS, BETA)
         h = 1e-6
         fd = [
-            (gaussian_dual(eta + h, omega, inp, EPS, BETA)[0] - gaussian_dual(eta - h, omega, inp, EPS, BETA)[0]) / (2 * h),
-            (gaussian_dual(eta, omega + h, inp, EPS, BETA)[0] - gaussian_dual(eta, omega - h, inp, EPS, BETA)[0]) / (2 * h),
+            (
+                gaussian_dual(eta + h, omega, inp, EPS, BETA)[0]
+                - gaussian_dual(eta - h, omega, inp, EPS, BETA)[0]
+            )
+            / (2 * h),
+            (
+                gaussian_dual(eta, omega + h, inp, EPS, BETA)[0]
+                - gaussian_dual(eta, omega - h, inp, EPS, BETA)[0]
+            )
+            / (2 * h),
         ]
         np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9)
 
 
 # --------------------------------------------------------------------------- items 2 and 3
 @pytest.mark.parametrize("mode", ["faithful", "safe"])
-@pytest.mark.parametrize("seed,scale,beta", [(0, 1.0, 0.01), (1, 3.0, 0.01), (2, 1.0, 0.2), (3, 0.3, 0.001)])
+@pytest.mark.parametrize(
+    "seed,scale,beta", [(0, 1.0, 0.01), (1, 3.0, 0.01), (2, 1.0, 0.2), (3, 0.3, 0.001)]
+)
 def test_discrete_constraints_at_optimum(mode, seed, scale, beta):
     phi, theta, w, inp = _softmax_problem(seed, scale=scale)
     sol = solve_dual("discrete", inp, EPS, beta, safe=mode == "safe")
@@ -145,7 +163,9 @@ def test_negative_omega_occurs_for_gaussian():
     phi = np.tanh(rng.normal(size=(30, 4)))
     p = np.array([1.0, 1.0])
     ktprec = 0.1 * rng.normal(size=(4, 2))
-    inp = GaussianDualInputs.from_features(phi, np.zeros_like(phi), p, ktprec, np.array([-0.3, -0.3]), 0.5 * rng.normal(size=(4, 2)))
+    inp = GaussianDualInputs.from_features(
+        phi, np.zeros_like(phi), p, ktprec, np.array([-0.3, -0.3]), 0.5 * rng.normal(size=(4, 2))
+    )
     sol = solve_dual("gaussian", inp, EPS, BETA)
     _, prec_star = gaussian_pi_star(sol.eta, sol.omega, inp)
     assert sol.omega < 0
@@ -178,16 +198,19 @@ def test_gaussian_dual_against_quadrature_and_stable_form():
         c = eta + omega
         closed = gaussian_log_partition(eta, omega, inp)
         for s in range(3):
+
             def integrand(a, s=s, eta=eta, c=c):
                 log_old = -0.5 * p[0] * (a - m[s, 0]) ** 2 + 0.5 * math.log(p[0] / (2 * math.pi))
                 q = -0.5 * w_p[0] * a**2 + u[s, 0] * a
                 return math.exp((eta * log_old + q) / c)
+
             val, _ = quad(integrand, -np.inf, np.inf, epsabs=0, epsrel=1e-12, limit=200)
             np.testing.assert_allclose(closed[s], c * math.log(val), rtol=1e-8)
     for eta in [1.0, 10.0, 1e3]:
         np.testing.assert_allclose(
             gaussian_log_partition(eta, 0.1, inp, stable=True),
-            gaussian_log_partition(eta, 0.1, inp, stable=False), rtol=1e-7,
+            gaussian_log_partition(eta, 0.1, inp, stable=False),
+            rtol=1e-7,
         )
     big = gaussian_log_partition(1e7, 0.1, inp, stable=True)
     assert np.all(np.isfinite(big))
@@ -244,7 +267,14 @@ def _bandit(beta, iters=50, safe=False):
         sol = solve_dual("discrete", inp, EPS, beta, safe=safe)
         theta = (sol.eta * theta + q) / (sol.eta + sol.omega)
         logp_new = log_softmax(theta)[None]
-        hist.append((_cat_kl(logp_new, logp), h_old - _cat_ent(logp_new), _cat_ent(logp_new), float(np.exp(logp_new[0]) @ q)))
+        hist.append(
+            (
+                _cat_kl(logp_new, logp),
+                h_old - _cat_ent(logp_new),
+                _cat_ent(logp_new),
+                float(np.exp(logp_new[0]) @ q),
+            )
+        )
     return hist
 
 

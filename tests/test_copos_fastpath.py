@@ -106,7 +106,9 @@ def test_forward_bit_identical(obs_space, act_space):
         _same_forward(fast, ref, obs)
     # evaluate_actions / predict_values / get_distribution agree as well
     actions = fast(obs)[0]
-    for x, y in zip(fast.evaluate_actions(obs, actions), ref.evaluate_actions(obs, actions), strict=True):
+    for x, y in zip(
+        fast.evaluate_actions(obs, actions), ref.evaluate_actions(obs, actions), strict=True
+    ):
         assert th.equal(x, y)
     assert th.equal(fast.predict_values(obs), ref.predict_values(obs))
     # load_state_dict (filter and parameters copied in place) invalidates nothing stale
@@ -129,8 +131,14 @@ def test_caches_follow_dtype_and_state():
     fast.update_obs_filter(obs * 3.0)
     assert not th.equal(before, fast.preprocess(obs))
     assert fast.policy_params() == fast.beta_params() + fast.theta_params()
-    assert all(a is b for a, b in zip(fast.policy_params(), list(fast.pi_features.parameters())
-                                      + fast.theta_params(), strict=True))
+    assert all(
+        a is b
+        for a, b in zip(
+            fast.policy_params(),
+            list(fast.pi_features.parameters()) + fast.theta_params(),
+            strict=True,
+        )
+    )
 
 
 @pytest.mark.parametrize("env_id,mode", [("Pendulum-v1", "faithful"), ("CartPole-v1", "safe")])
@@ -143,12 +151,17 @@ def test_learn_bit_identical_to_reference(env_id, mode):
         model = COPOS(policy, env, n_steps=256, seed=3, mode=mode)
         model.learn(3 * 256)
         buf = model.rollout_buffer
-        results.append((
-            th.cat([p.detach().reshape(-1) for p in model.policy.parameters()]),
-            [b.clone() for b in model.policy.buffers()],
-            buf.actions.copy(), buf.log_probs.copy(), buf.values.copy(),
-            model.last_train_info["eta"], model.last_train_info["kl"],
-        ))
+        results.append(
+            (
+                th.cat([p.detach().reshape(-1) for p in model.policy.parameters()]),
+                [b.clone() for b in model.policy.buffers()],
+                buf.actions.copy(),
+                buf.log_probs.copy(),
+                buf.values.copy(),
+                model.last_train_info["eta"],
+                model.last_train_info["kl"],
+            )
+        )
     (p1, b1, *r1), (p2, b2, *r2) = results
     assert th.equal(p1, p2)
     assert all(th.equal(x, y) for x, y in zip(b1, b2, strict=True))

@@ -58,7 +58,9 @@ class EntropyRecorder(BaseCallback):
             self.entropies.append(self.model.last_train_info["entropy_after"])
 
 
-def _run(env_id: str, seed: int, steps: int, n_steps: int, callback=None) -> tuple[list[float], COPOS]:
+def _run(
+    env_id: str, seed: int, steps: int, n_steps: int, callback=None
+) -> tuple[list[float], COPOS]:
     th.set_num_threads(1)
     env = make_vec_env(env_id, n_envs=1, seed=seed)
     model = COPOS("MlpPolicy", env, n_steps=n_steps, seed=seed)
@@ -69,7 +71,9 @@ def _run(env_id: str, seed: int, steps: int, n_steps: int, callback=None) -> tup
 def test_cartpole_discrete_copos_learns():
     """Item 15: n_steps 2048, ε = β = 0.01 (faithful), 150k steps: the last-40 return reaches
     the threshold in 2 of the 3 seeds."""
-    last40 = [np.mean(_run("CartPole-v1", seed, CARTPOLE_STEPS, 2048)[0][-40:]) for seed in CARTPOLE_SEEDS]
+    last40 = [
+        np.mean(_run("CartPole-v1", seed, CARTPOLE_STEPS, 2048)[0][-40:]) for seed in CARTPOLE_SEEDS
+    ]
     print("CartPole last-40 per seed:", [round(float(r), 1) for r in last40])
     assert sum(r >= CARTPOLE_THRESHOLD for r in last40) >= CARTPOLE_PASSING, last40
 
@@ -93,7 +97,9 @@ def test_pendulum_auto_entropy_schedule():
     rec = EntropyRecorder(max_iters=SCHEDULE_ITERS)
     _, model = _run("Pendulum-v1", 0, SCHEDULE_STEPS, 2000, callback=rec)
     beta = model.resolved_entropy_bound
-    assert beta == pytest.approx(2 * 0.5 * math.log(2 * math.pi * math.e) / math.ceil(SCHEDULE_STEPS / 2000))
+    assert beta == pytest.approx(
+        2 * 0.5 * math.log(2 * math.pi * math.e) / math.ceil(SCHEDULE_STEPS / 2000)
+    )
     h = np.array(rec.entropies)
     assert len(h) >= SCHEDULE_ITERS
     expected = h[0] + beta - beta * np.arange(1, len(h) + 1)

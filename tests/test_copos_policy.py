@@ -29,9 +29,12 @@ def test_default_architecture_and_init():
     assert pol.net_arch == {"pi": [32, 32], "vf": [32, 32]}
     lin = [m for m in pol.pi_features if isinstance(m, th.nn.Linear)]
     assert [m.out_features for m in lin] == [32, 32]
-    assert all(isinstance(m, th.nn.Tanh) for m in pol.pi_features if not isinstance(m, th.nn.Linear))
+    assert all(
+        isinstance(m, th.nn.Tanh) for m in pol.pi_features if not isinstance(m, th.nn.Linear)
+    )
     for m in lin:
-        np.testing.assert_allclose(m.weight.norm(dim=1).detach().numpy(), 1.0, rtol=1e-5)  # normc(1.0)
+        # normc(1.0)
+        np.testing.assert_allclose(m.weight.norm(dim=1).detach().numpy(), 1.0, rtol=1e-5)
         assert float(m.bias.detach().abs().max()) == 0.0
     np.testing.assert_allclose(pol.head.prec.detach().numpy(), 1.0)
     np.testing.assert_allclose(pol.head.ktprec.detach().numpy(), 0.5 / 32)
@@ -149,7 +152,9 @@ def test_fvp_matches_explicit_fisher_and_cg_solves(space):
     damped = fisher + 0.1 * th.eye(n, dtype=th.float64)
     v = th.randn(n, dtype=th.float64)
     np.testing.assert_allclose(fvp(v).detach().numpy(), (damped @ v).numpy(), rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(fvp(v, damping=False).detach().numpy(), (fisher @ v).numpy(), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(
+        fvp(v, damping=False).detach().numpy(), (fisher @ v).numpy(), rtol=1e-8, atol=1e-10
+    )
     g = th.randn(n, dtype=th.float64)
     w = conjugate_gradient(lambda u: fvp(u).detach(), g, max_iter=500, residual_tol=1e-24)
     np.testing.assert_allclose(w.numpy(), th.linalg.solve(damped, g).numpy(), rtol=1e-6, atol=1e-8)
@@ -162,7 +167,9 @@ def test_cg_is_deterministic_and_zero_start():
     # one CG step from zero is the steepest-descent step along b
     alpha = (b @ b) / (b @ a @ b)
     np.testing.assert_allclose(x1.numpy(), (alpha * b).numpy())
-    np.testing.assert_allclose(conjugate_gradient(lambda v: a @ v, b, max_iter=2).numpy(), th.linalg.solve(a, b).numpy())
+    np.testing.assert_allclose(
+        conjugate_gradient(lambda v: a @ v, b, max_iter=2).numpy(), th.linalg.solve(a, b).numpy()
+    )
 
 
 # --------------------------------------------------------------------------- distribution
@@ -173,11 +180,15 @@ def test_gaussian_distribution_in_natural_parameters():
     x = th.randn(5, 3, dtype=th.float64)
     mean, prec = pol.dist_params_from(x)
     phi = pol.features_from(x)
-    np.testing.assert_allclose(mean.detach().numpy(), (phi @ (pol.head.ktprec / pol.head.prec)).detach().numpy())
+    np.testing.assert_allclose(
+        mean.detach().numpy(), (phi @ (pol.head.ktprec / pol.head.prec)).detach().numpy()
+    )
     dist = pol._distribution_from_params((mean, prec))
     np.testing.assert_allclose(dist.distribution.stddev[0].detach().numpy(), [0.5, 2.0])
     a = th.randn(5, 2, dtype=th.float64)
-    np.testing.assert_allclose(pol.log_prob_from((mean, prec), a).detach().numpy(), dist.log_prob(a).detach().numpy())
+    np.testing.assert_allclose(
+        pol.log_prob_from((mean, prec), a).detach().numpy(), dist.log_prob(a).detach().numpy()
+    )
     # KL summed over action dimensions (copos_reference §0.7)
     kl = pol.kl_from((mean, prec), (mean + 1.0, prec))
     np.testing.assert_allclose(kl.detach().numpy(), 0.5 * (4.0 + 0.25), rtol=1e-10)

@@ -14,8 +14,21 @@ from guided_rl.experiments.config import TrainConfig
 from guided_rl.experiments.train import train
 
 SWEEP = [
-    "sweep", "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "partial",
-    "--steps", "2000", "--set", "n_steps=100", "--n-envs", "2", "--seeds", "2",
+    "sweep",
+    "--task",
+    "guided_rl/RockSample-4-4-v0",
+    "--algo",
+    "trpo",
+    "--regime",
+    "partial",
+    "--steps",
+    "2000",
+    "--set",
+    "n_steps=100",
+    "--n-envs",
+    "2",
+    "--seeds",
+    "2",
 ]
 
 
@@ -49,8 +62,13 @@ def test_dry_run_measures_once_and_projects_from_the_rate(tmp_path, capsys):
 def test_finished_runs_cost_nothing(tmp_path, capsys):
     out = tmp_path / "sweep"
     config = TrainConfig(
-        task="guided_rl/RockSample-4-4-v0", algo="trpo", regime="partial", steps=2000, seed=0,
-        n_envs=2, algo_kwargs={"n_steps": 100},
+        task="guided_rl/RockSample-4-4-v0",
+        algo="trpo",
+        regime="partial",
+        steps=2000,
+        seed=0,
+        n_envs=2,
+        algo_kwargs={"n_steps": 100},
     )
     train(config, out / "RockSample-4-4" / "trpo-partial" / "seed0")
     assert main([*SWEEP, "--dry-run", "--out", str(out)]) == 0
@@ -84,8 +102,13 @@ def test_the_rate_is_timed_in_cpu_time_not_on_the_wall_clock(monkeypatch):
     monkeypatch.setattr(cost.time, "process_time", Clock(2.0))
     monkeypatch.setattr(cost.time, "perf_counter", Clock(100.0))
     config = TrainConfig(
-        task="guided_rl/RockSample-4-4-v0", algo="trpo", regime="partial", steps=2000, seed=0,
-        n_envs=2, algo_kwargs={"n_steps": 100},
+        task="guided_rl/RockSample-4-4-v0",
+        algo="trpo",
+        regime="partial",
+        steps=2000,
+        seed=0,
+        n_envs=2,
+        algo_kwargs={"n_steps": 100},
     )
     # One timed iteration of 2 x 100 steps between two readings of the CPU clock.
     assert cost.measure_rate(config) == pytest.approx(200 / 2.0)

@@ -73,7 +73,10 @@ def test_earlier_runs_are_refused_for_a_seed_twice_or_another_setting(tmp_path, 
     assert not out.exists()
 
     assert main(["report", "--out", str(tmp_path / "none")]) == 2
-    assert "give run folders, or an earlier report's runs.csv with --earlier" in capsys.readouterr().err
+    assert (
+        "give run folders, or an earlier report's runs.csv with --earlier"
+        in capsys.readouterr().err
+    )
 
 
 def test_an_earlier_run_called_preset_must_have_a_presets_setting(tmp_path, capsys):
@@ -146,19 +149,28 @@ def test_the_aggregate_flags_a_comparison_with_another_budget_or_the_full_state(
         episodes["full_share"] = 0.0 if seed == 0 else 0.25  # seed 1: a teacher still played
         episodes.to_csv(student / "episodes.csv", index=False)
     text = build_report([tmp_path], tmp_path / "report", n_boot=20).read_text()
-    section = text[text.index("### Probability of improvement over partial"):]
+    section = text[text.index("### Probability of improvement over partial") :]
     assert "P(distill > partial)" in section
     assert "⚠ Hopper COPOS-distill: budget 9000 against partial's 6000" in section
-    assert "⚠ Hopper COPOS-distill: the last 40 training episodes of 1 of 2 seeds used the full" in section
+    assert (
+        "⚠ Hopper COPOS-distill: the last 40 training episodes of 1 of 2 seeds used the full"
+        in section
+    )
 
 
 def test_a_run_through_two_earlier_reports_is_listed_by_the_first_and_keeps_its_trail(tmp_path):
     build_report([_runs(tmp_path / "first", [0, 1])], tmp_path / "r1", n_boot=20)
     build_report(
-        [_runs(tmp_path / "second", [2])], tmp_path / "r2", n_boot=20, earlier=[tmp_path / "r1" / "runs.csv"]
+        [_runs(tmp_path / "second", [2])],
+        tmp_path / "r2",
+        n_boot=20,
+        earlier=[tmp_path / "r1" / "runs.csv"],
     )
     build_report(
-        [_runs(tmp_path / "third", [3])], tmp_path / "r3", n_boot=20, earlier=[tmp_path / "r2" / "runs.csv"]
+        [_runs(tmp_path / "third", [3])],
+        tmp_path / "r3",
+        n_boot=20,
+        earlier=[tmp_path / "r2" / "runs.csv"],
     )
     r1, r2 = (str(tmp_path / name / "runs.csv") for name in ("r1", "r2"))
     paths = pd.read_csv(tmp_path / "r3" / "runs.csv").set_index(["algorithm", "seed"])["path"]

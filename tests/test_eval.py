@@ -18,8 +18,18 @@ from guided_rl.cli import main
 from guided_rl.experiments.checkpoint import CHECKPOINT_NAME
 
 ROCKSAMPLE = [
-    "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--regime", "guided",
-    "--set", "n_steps=500", "--n-envs", "2", "--eval-episodes", "4",
+    "--task",
+    "guided_rl/RockSample-4-4-v0",
+    "--algo",
+    "trpo",
+    "--regime",
+    "guided",
+    "--set",
+    "n_steps=500",
+    "--n-envs",
+    "2",
+    "--eval-episodes",
+    "4",
 ]
 
 
@@ -66,8 +76,19 @@ def test_load_gives_the_model_and_its_test_env(finished_run):
 
 def test_a_run_still_training_loads_from_its_last_checkpoint(tmp_path):
     out = tmp_path / "running"
-    argv = [sys.executable, "-m", "guided_rl.cli", "train", *ROCKSAMPLE, "--steps", "500000",
-            "--checkpoint-interval", "2000", "--out", str(out)]
+    argv = [
+        sys.executable,
+        "-m",
+        "guided_rl.cli",
+        "train",
+        *ROCKSAMPLE,
+        "--steps",
+        "500000",
+        "--checkpoint-interval",
+        "2000",
+        "--out",
+        str(out),
+    ]
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 300

@@ -529,7 +529,9 @@ def test_a_report_flags_training_episodes_a_teacher_played(tmp_path, teacher, be
     warning = "⚠ TRPO-distill partial: the last 40 training episodes of 1 of 1 seeds used the full"
     assert (warning in text) == flagged
     # and so does a report that knows the run only from that report's runs.csv
-    again = build_report([], tmp_path / "again", n_boot=20, earlier=[tmp_path / "report" / "runs.csv"])
+    again = build_report(
+        [], tmp_path / "again", n_boot=20, earlier=[tmp_path / "report" / "runs.csv"]
+    )
     assert (warning in again.read_text()) == flagged
 
 

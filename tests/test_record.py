@@ -18,8 +18,24 @@ TASKS = {
 def _trained(tmp_path, family):
     task, extra = TASKS[family]
     out = tmp_path / family
-    argv = ["train", "--task", task, "--algo", "trpo", "--regime", "guided", "--steps", "1000",
-            "--n-envs", "2", "--eval-episodes", "1", *extra, "--out", str(out)]
+    argv = [
+        "train",
+        "--task",
+        task,
+        "--algo",
+        "trpo",
+        "--regime",
+        "guided",
+        "--steps",
+        "1000",
+        "--n-envs",
+        "2",
+        "--eval-episodes",
+        "1",
+        *extra,
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 0
     return out
 

@@ -21,8 +21,25 @@ from tests.test_resume import ARGS, _interrupted_run
 def test_a_checkpoint_from_another_run_is_refused(tmp_path, capsys):
     donor = _interrupted_run(tmp_path / "donor")
     target = tmp_path / "target"
-    assert main(["train", *ARGS, "--steps", "200000", "--seed", "1", "--checkpoint-interval",
-                 "100000000", "--steps", "256", "--out", str(target)]) == 0
+    assert (
+        main(
+            [
+                "train",
+                *ARGS,
+                "--steps",
+                "200000",
+                "--seed",
+                "1",
+                "--checkpoint-interval",
+                "100000000",
+                "--steps",
+                "256",
+                "--out",
+                str(target),
+            ]
+        )
+        == 0
+    )
     # a seed-1 folder, unfinished, with the seed-0 donor's checkpoint copied in
     (target / "summary.json").unlink()
     (target / "model.zip").unlink()
@@ -52,8 +69,21 @@ def test_a_finished_run_without_summary_is_never_wiped(tmp_path, capsys):
 def test_report_excludes_a_run_whose_log_disagrees_with_its_summary(tmp_path):
     runs = tmp_path / "runs"
     for seed in (0, 1):
-        assert main(["train", *ARGS, "--steps", "1024", "--seed", str(seed),
-                     "--out", str(runs / f"seed{seed}")]) == 0
+        assert (
+            main(
+                [
+                    "train",
+                    *ARGS,
+                    "--steps",
+                    "1024",
+                    "--seed",
+                    str(seed),
+                    "--out",
+                    str(runs / f"seed{seed}"),
+                ]
+            )
+            == 0
+        )
     episodes = runs / "seed1" / "episodes.csv"
     frame = pd.read_csv(episodes)
     frame.iloc[: len(frame) // 2].to_csv(episodes, index=False)  # truncated log
@@ -77,14 +107,27 @@ def test_report_excludes_a_run_whose_log_disagrees_with_its_summary(tmp_path):
         ("learning_rate=0", "learning_rate must be a number in (0, inf), got 0"),
     ],
 )
-def test_bad_values_are_one_line_errors_before_anything_is_written(tmp_path, capsys, setting, message):
+def test_bad_values_are_one_line_errors_before_anything_is_written(
+    tmp_path, capsys, setting, message
+):
     out = tmp_path / "run"
     assert main(["train", *ARGS, "--steps", "512", "--set", setting, "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"grl train: error: trpo: {message}"]
     assert not out.exists()
-    sweep = ["sweep", "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "512",
-             "--set", setting, "--out", str(tmp_path / "sweep")]
+    sweep = [
+        "sweep",
+        "--task",
+        "guided_rl/RockSample-4-4-v0",
+        "--algo",
+        "trpo",
+        "--steps",
+        "512",
+        "--set",
+        setting,
+        "--out",
+        str(tmp_path / "sweep"),
+    ]
     assert main(sweep) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "sweep" / "RockSample-4-4").exists()
@@ -120,12 +163,27 @@ gym.register("grl-test/NaNAfterThree-v0", entry_point=NaNAfterThree)
 
 def test_a_nan_observation_names_task_step_and_field(tmp_path, capsys):
     out = tmp_path / "run"
-    argv = ["train", "--task", "grl-test/NaNAfterThree-v0", "--algo", "trpo", "--regime", "partial",
-            "--steps", "256", "--set", "n_steps=128", "--out", str(out)]
+    argv = [
+        "train",
+        "--task",
+        "grl-test/NaNAfterThree-v0",
+        "--algo",
+        "trpo",
+        "--regime",
+        "partial",
+        "--steps",
+        "256",
+        "--set",
+        "n_steps=128",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert err == ("grl train: error: task grl-test/NaNAfterThree-v0 returned a non-finite "
-                   "observation at step 3 of the episode (dims [1])")
+    assert err == (
+        "grl train: error: task grl-test/NaNAfterThree-v0 returned a non-finite "
+        "observation at step 3 of the episode (dims [1])"
+    )
 
 
 @pytest.mark.parametrize(
@@ -137,8 +195,18 @@ def test_a_nan_observation_names_task_step_and_field(tmp_path, capsys):
     ],
 )
 def test_bad_sweep_grids_are_errors(tmp_path, capsys, extra, message):
-    argv = ["sweep", "--task", "guided_rl/RockSample-4-4-v0", "--algo", "trpo", "--steps", "512",
-            *extra, "--out", str(tmp_path / "sweep")]
+    argv = [
+        "sweep",
+        "--task",
+        "guided_rl/RockSample-4-4-v0",
+        "--algo",
+        "trpo",
+        "--steps",
+        "512",
+        *extra,
+        "--out",
+        str(tmp_path / "sweep"),
+    ]
     assert main(argv) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "sweep").exists()
@@ -165,8 +233,21 @@ def test_a_failed_checkpoint_write_leaves_no_temporary_file(tmp_path, monkeypatc
 
 def test_a_crashed_start_leaves_the_folder_reusable(tmp_path, capsys):
     out = tmp_path / "run"
-    crash = ["train", "--task", "grl-test/NaNAfterThree-v0", "--algo", "trpo", "--regime",
-             "partial", "--steps", "256", "--set", "n_steps=128", "--out", str(out)]
+    crash = [
+        "train",
+        "--task",
+        "grl-test/NaNAfterThree-v0",
+        "--algo",
+        "trpo",
+        "--regime",
+        "partial",
+        "--steps",
+        "256",
+        "--set",
+        "n_steps=128",
+        "--out",
+        str(out),
+    ]
     assert main(crash) == 2
     assert (out / "config.json").exists() and not (out / CHECKPOINT_NAME).exists()
     capsys.readouterr()
@@ -179,8 +260,16 @@ def test_a_full_disk_while_logging_is_one_line_and_the_rerun_resumes(tmp_path, m
 
     from guided_rl.experiments import logging as run_logging
 
-    args = ["train", *ARGS, "--steps", "2000", "--checkpoint-interval", "500", "--set",
-            "n_steps=250"]
+    args = [
+        "train",
+        *ARGS,
+        "--steps",
+        "2000",
+        "--checkpoint-interval",
+        "500",
+        "--set",
+        "n_steps=250",
+    ]
     reference = tmp_path / "reference"
     assert main([*args, "--out", str(reference)]) == 0
     capsys.readouterr()

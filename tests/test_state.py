@@ -39,8 +39,12 @@ def test_partial_view_is_obs_and_zeros_full_view_is_obs_and_state():
     for t in range(1, 6):
         onehot = np.eye(2, dtype=np.float32)[env.unwrapped.coin]
         np.testing.assert_array_equal(obs, np.concatenate([onehot, [0.0, 0.0]]))
-        np.testing.assert_array_equal(info["full_obs"], np.concatenate([onehot, env.unwrapped.get_state()]))
-        assert env.observation_space.contains(obs) and env.observation_space.contains(info["full_obs"])
+        np.testing.assert_array_equal(
+            info["full_obs"], np.concatenate([onehot, env.unwrapped.get_state()])
+        )
+        assert env.observation_space.contains(obs) and env.observation_space.contains(
+            info["full_obs"]
+        )
         obs, _, _, _, info = env.step(0)
         assert info["full_obs"][2] == t  # the state the observation does not show
     history = HistoryObservation(PrivilegedState(HiddenCounter()), mode="full")
@@ -51,7 +55,16 @@ def test_partial_view_is_obs_and_zeros_full_view_is_obs_and_state():
 def test_an_env_without_a_state_is_a_one_line_error(tmp_path, capsys):
     with pytest.raises(ValueError, match="get_state"):
         PrivilegedState(gym.make("CartPole-v1"))
-    argv = ["train", "--task", "CartPole-v1", "--state", "--algo", "trpo", "--out", str(tmp_path / "x")]
+    argv = [
+        "train",
+        "--task",
+        "CartPole-v1",
+        "--state",
+        "--algo",
+        "trpo",
+        "--out",
+        str(tmp_path / "x"),
+    ]
     assert main(argv) == 2
     assert "--state on CartPole-v1" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

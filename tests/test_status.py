@@ -88,7 +88,10 @@ def test_a_student_whose_own_teacher_trains_is_one_run_before_its_config_exists(
         status = run_status(student)
         lines = status_report([tmp_path / "runs"])
     assert (status.state, status.teacher_only, status.step, status.budget) == (
-        "running", True, 600, 3000
+        "running",
+        True,
+        600,
+        3000,
     )
     assert lines[0].startswith("copos-distill/seed2  running (process ")
     assert "600/3,000 steps (20%) of its own teacher (the student's come after)" in lines[0]

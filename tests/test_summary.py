@@ -20,16 +20,20 @@ RS = "guided_rl/RockSample-4-4-v0"
 def _preset_run(root, name, algo, regime, seed, returns, budget=3_000_000, **changes):
     """A run folder whose config is exactly table4.6's (plus ``changes``)."""
     folder = make_run(root, name, RS, algo, regime, seed, returns, budget=budget)
-    config = get_preset("table4.6").runs(
-        seeds=1, seed_start=seed, tasks=[RS], algos=[algo], regimes=[regime]
-    )[0].to_dict()
+    config = (
+        get_preset("table4.6")
+        .runs(seeds=1, seed_start=seed, tasks=[RS], algos=[algo], regimes=[regime])[0]
+        .to_dict()
+    )
     config.update(changes)
     (folder / "config.json").write_text(json.dumps(config))
     return folder
 
 
 def test_preset_runs_are_recognised_and_deviations_named(tmp_path):
-    config = get_preset("table4.6").runs(seeds=1, tasks=[RS], algos=["copos"], regimes=["partial"])[0]
+    config = get_preset("table4.6").runs(seeds=1, tasks=[RS], algos=["copos"], regimes=["partial"])[
+        0
+    ]
     data = config.to_dict()
     assert preset_mismatch(data) is None
     data["checkpoint_interval"] = 7  # bookkeeping only
@@ -68,10 +72,26 @@ def test_report_writes_and_merges_the_summary(tmp_path):
 
 def test_a_non_preset_run_needs_a_variant_name(tmp_path, capsys):
     runs = tmp_path / "runs"
-    _preset_run(runs, "copos-partial/seed0", "copos", "partial", 0, np.full(50, 7.0),
-                algo_kwargs={"mode": "faithful", "n_steps": 1000})
+    _preset_run(
+        runs,
+        "copos-partial/seed0",
+        "copos",
+        "partial",
+        0,
+        np.full(50, 7.0),
+        algo_kwargs={"mode": "faithful", "n_steps": 1000},
+    )
     summary = tmp_path / "summary.csv"
-    argv = ["report", str(runs), "--out", str(tmp_path / "r"), "--n-boot", "20", "--summary", str(summary)]
+    argv = [
+        "report",
+        str(runs),
+        "--out",
+        str(tmp_path / "r"),
+        "--n-boot",
+        "20",
+        "--summary",
+        str(summary),
+    ]
     assert main(argv) == 2
     assert "not a preset run" in capsys.readouterr().err
     assert not summary.exists() and not (tmp_path / "r").exists()  # nothing written
@@ -93,7 +113,21 @@ def test_summary_from_earlier_runs_csv_per_algorithm(tmp_path):
         }
     ).to_csv(runs_csv, index=False)
     out = tmp_path / "summary.csv"
-    assert main(["summary", str(runs_csv), "--variant", "old", "--variant", "TRPO=sb3", "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "summary",
+                str(runs_csv),
+                "--variant",
+                "old",
+                "--variant",
+                "TRPO=sb3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     table = pd.read_csv(out, dtype={"values": str})
     assert table["variant"].tolist() == ["sb3"]  # the unfinished COPOS run gives no cell
     assert table["values"].iloc[0] == "800 900"  # ordered by seed
@@ -129,7 +163,9 @@ def test_summary_combines_the_seeds_of_several_reports_and_refuses_a_seed_twice(
     assert out.read_text() == before  # nothing written
 
     (tmp_path / "not-runs.csv").write_text("task,seed\nHopper,0\n")
-    assert main(["summary", str(tmp_path / "not-runs.csv"), "--variant", "x", "--out", str(out)]) == 2
+    assert (
+        main(["summary", str(tmp_path / "not-runs.csv"), "--variant", "x", "--out", str(out)]) == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a report's runs.csv (lacks algorithm" in err[0]
     assert out.read_text() == before

@@ -128,7 +128,9 @@ def test_a_sweeps_trainings_import_the_sweeps_own_code(tmp_path):
 
     decoy = tmp_path / "checkout" / "guided_rl"
     decoy.mkdir(parents=True)
-    (decoy / "__init__.py").write_text("raise ImportError('the working tree of another checkout')\n")
+    (decoy / "__init__.py").write_text(
+        "raise ImportError('the working tree of another checkout')\n"
+    )
     out = tmp_path / "sweep"
     argv = sweep_cmd(out)
     argv[argv.index("guided") - 1 : argv.index("guided") + 1] = []  # one run: partial
@@ -244,7 +246,9 @@ def test_preset_copos_runs_in_safe_mode_unless_overridden():
     faithful = get_preset("table4.6").runs(
         seeds=1, algos=["copos"], algo_kwargs={"mode": "faithful", "n_steps": 1000}
     )
-    assert {(r.algo_kwargs["mode"], r.algo_kwargs["n_steps"]) for r in faithful} == {("faithful", 1000)}
+    assert {(r.algo_kwargs["mode"], r.algo_kwargs["n_steps"]) for r in faithful} == {
+        ("faithful", 1000)
+    }
 
 
 def test_sweep_env_set_merges_over_the_preset_task_options(tmp_path, capsys):
@@ -254,8 +258,17 @@ def test_sweep_env_set_merges_over_the_preset_task_options(tmp_path, capsys):
     assert {tuple(sorted(r.env_kwargs.items())) for r in runs} == {
         (("terminate_when_unhealthy", False), ("version", "v4"))
     }
-    argv = ["sweep", "--preset", "table4.4", "--algo", "copos", "--seeds", "1", "--dry-run",
-            "--no-cost"]
+    argv = [
+        "sweep",
+        "--preset",
+        "table4.4",
+        "--algo",
+        "copos",
+        "--seeds",
+        "1",
+        "--dry-run",
+        "--no-cost",
+    ]
     assert main([*argv, "--env-set", "blind_fill=hold", "--out", str(tmp_path)]) == 0
     capsys.readouterr()
     # A typo in a task option or a hyperparameter is named before any run starts.
@@ -283,14 +296,26 @@ def test_a_new_machine_trains_only_the_seeds_a_reports_runs_csv_lacks(tmp_path, 
     capsys.readouterr()
 
     later = tmp_path / "later"
-    assert main(["sweep", *tiny, "--seeds", "2", "--finished-in", str(runs_csv), "--out", str(later)]) == 0
+    assert (
+        main(["sweep", *tiny, "--seeds", "2", "--finished-in", str(runs_csv), "--out", str(later)])
+        == 0
+    )
     out = capsys.readouterr().out
     assert f"2 runs, 1 finished (1 of them in {runs_csv}), 1 to do" in out
     assert not (later / "RockSample-4-4" / "trpo-partial" / "seed0").exists()
     assert (later / "RockSample-4-4" / "trpo-partial" / "seed1" / "summary.json").exists()
 
     # another setting (here a hyperparameter) is another run: nothing is skipped
-    argv = ["sweep", *tiny, "--seeds", "1", "--finished-in", str(runs_csv), "--dry-run", "--no-cost"]
+    argv = [
+        "sweep",
+        *tiny,
+        "--seeds",
+        "1",
+        "--finished-in",
+        str(runs_csv),
+        "--dry-run",
+        "--no-cost",
+    ]
     assert main([*argv, "--out", str(tmp_path / "dry")]) == 0
     assert "finished in" in capsys.readouterr().out
     assert main([*argv, "--set", "target_kl=0.02", "--out", str(tmp_path / "dry")]) == 0
@@ -304,7 +329,9 @@ def test_a_new_machine_trains_only_the_seeds_a_reports_runs_csv_lacks(tmp_path, 
     # a file that is not a runs.csv: one line, before anything is written
     (tmp_path / "notes.csv").write_text("a,b\n1,2\n")
     bad = tmp_path / "bad"
-    assert main(["sweep", *tiny, "--finished-in", str(tmp_path / "notes.csv"), "--out", str(bad)]) == 2
+    assert (
+        main(["sweep", *tiny, "--finished-in", str(tmp_path / "notes.csv"), "--out", str(bad)]) == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is not a report's runs.csv (lacks task, algorithm" in err[0]
     assert not bad.exists()

@@ -11,9 +11,23 @@ pytest.importorskip("tensorboard")
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
 ARGS = [
-    "train", "--task", "guided_rl/RockSample-4-4-v0", "--algo", "copos", "--regime", "guided",
-    "--steps", "2000", "--set", "n_steps=250", "--n-envs", "2", "--eval-interval", "1000",
-    "--eval-episodes", "2",
+    "train",
+    "--task",
+    "guided_rl/RockSample-4-4-v0",
+    "--algo",
+    "copos",
+    "--regime",
+    "guided",
+    "--steps",
+    "2000",
+    "--set",
+    "n_steps=250",
+    "--n-envs",
+    "2",
+    "--eval-interval",
+    "1000",
+    "--eval-episodes",
+    "2",
 ]
 
 
@@ -24,8 +38,14 @@ def test_event_files_hold_sb3_and_grl_scalars(tmp_path):
     events.Reload()
     tags = set(events.Tags()["scalars"])
     expected = {
-        "grl/p_full", "grl/full_share", "grl/last40_return", "grl/last40_discounted_return",
-        "guidance/p_full", "eval/deterministic_return", "rollout/policy_entropy", "train/kl",
+        "grl/p_full",
+        "grl/full_share",
+        "grl/last40_return",
+        "grl/last40_discounted_return",
+        "guidance/p_full",
+        "eval/deterministic_return",
+        "rollout/policy_entropy",
+        "train/kl",
     }
     assert expected <= tags, expected - tags
     p_full = [e.value for e in events.Scalars("grl/p_full")]

@@ -15,7 +15,12 @@ from guided_rl.wrappers.vector import SharedInfoVecEnv
 def _trained_params(vec_cls, monkeypatch, algo: str, task: str) -> tuple[np.ndarray, np.ndarray]:
     monkeypatch.setattr("guided_rl.experiments.train.SharedInfoVecEnv", vec_cls)
     config = TrainConfig(
-        task=task, algo=algo, regime="guided", steps=1200, seed=4, n_envs=3,
+        task=task,
+        algo=algo,
+        regime="guided",
+        steps=1200,
+        seed=4,
+        n_envs=3,
         algo_kwargs={"n_steps": 100},
     )
     venv, model, guidance, _, _ = build(config)
@@ -26,7 +31,10 @@ def _trained_params(vec_cls, monkeypatch, algo: str, task: str) -> tuple[np.ndar
 
 
 def test_training_is_bit_identical_to_dummy_vec_env(monkeypatch):
-    for algo, task in (("copos", "guided_rl/RockSample-4-4-v0"), ("trpo", "guided_rl/Hopper-POMDP-v0")):
+    for algo, task in (
+        ("copos", "guided_rl/RockSample-4-4-v0"),
+        ("trpo", "guided_rl/Hopper-POMDP-v0"),
+    ):
         fast = _trained_params(SharedInfoVecEnv, monkeypatch, algo, task)
         reference = _trained_params(DummyVecEnv, monkeypatch, algo, task)
         np.testing.assert_array_equal(fast[0], reference[0])
@@ -42,8 +50,15 @@ def test_returned_infos_do_not_change_afterwards():
     kept = []
     for _ in range(60):
         _, _, _, infos = venv.step(rng.integers(0, venv.action_space.n, size=2))
-        kept.append([{k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v
-                      for k, v in info.items()} for info in infos])
+        kept.append(
+            [
+                {
+                    k: np.array(v, copy=True) if isinstance(v, np.ndarray) else v
+                    for k, v in info.items()
+                }
+                for info in infos
+            ]
+        )
         kept[-1] = (infos, kept[-1])
     for infos, snapshot in kept:  # every dict and array is as it was when it was returned
         for info, copy in zip(infos, snapshot, strict=True):

@@ -219,7 +219,9 @@ class BaselinesTRPO(TRPO):
         accepted, steps_tried = 0.0, 0
         if not np.allclose(g.cpu().numpy(), 0.0):  # baselines: "Got zero gradient"
             kl_sub = _summed_kl(old_sub, _torch_distribution(policy, sub)).mean()
-            grad_kl = th.cat([x.reshape(-1) for x in th.autograd.grad(kl_sub, params, create_graph=True)])
+            grad_kl = th.cat(
+                [x.reshape(-1) for x in th.autograd.grad(kl_sub, params, create_graph=True)]
+            )
 
             def fvp(v: th.Tensor) -> th.Tensor:
                 hv = th.autograd.grad((grad_kl * v).sum(), params, retain_graph=True)
@@ -363,9 +365,13 @@ class BaselinesPPO(PPO):
             return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
         if self.discounted_returns is None or len(self.discounted_returns) != env.num_envs:
             self.discounted_returns = np.zeros(env.num_envs)
-        return super().collect_rollouts(_ScaledRewards(env, self), callback, rollout_buffer, n_rollout_steps)
+        return super().collect_rollouts(
+            _ScaledRewards(env, self), callback, rollout_buffer, n_rollout_steps
+        )
 
-    def _minibatch_loss(self, batch: Any, clip: float, clip_vf: float) -> tuple[th.Tensor, dict[str, float]]:
+    def _minibatch_loss(
+        self, batch: Any, clip: float, clip_vf: float
+    ) -> tuple[th.Tensor, dict[str, float]]:
         """ppo2's loss on one minibatch, and what it logs."""
         actions = batch.actions
         if isinstance(self.action_space, spaces.Discrete):
@@ -414,9 +420,12 @@ class BaselinesPPO(PPO):
             self._n_updates += 1
             if stop:
                 break
-        update_obs_filters(policy, th.as_tensor(self.rollout_buffer.observations).reshape(
-            self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs, -1
-        ))
+        update_obs_filters(
+            policy,
+            th.as_tensor(self.rollout_buffer.observations).reshape(
+                self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs, -1
+            ),
+        )
         rec = self.logger.record
         for key, values in logged.items():
             rec(f"train/{key}", float(np.mean(values)))

@@ -339,7 +339,9 @@ class DAgger(OnPolicyAlgorithm):
         # the fit and the next rollout see the same statistics.
         update_obs_filters(
             self.policy,
-            th.as_tensor(self.rollout_buffer.observations).reshape(-1, *self.observation_space.shape),
+            th.as_tensor(self.rollout_buffer.observations).reshape(
+                -1, *self.observation_space.shape
+            ),
         )
         data = self.replay_buffer
         n = len(data)

@@ -281,6 +281,7 @@ def _contenders(runs: pd.DataFrame, reference: str | None = None):
     algorithm), every other algorithm's partial runs and methods against the reference's
     partial runs (named ``COPOS partial``): one baseline for algorithms beyond the thesis, such
     as RecurrentPPO's learned memory against COPOS's fixed window."""
+
     def cell(algo: str, regime: str) -> pd.DataFrame:
         return runs[(runs["algo"] == algo) & (runs["regime"] == regime)]
 
@@ -577,7 +578,9 @@ def _against_thesis_section(rows: pd.DataFrame) -> list[str]:
         "|---|---|---|---|---|---|---|---|",
     ]
     for _, row in both.iterrows():
-        test = "—" if math.isnan(row["welch_t"]) else f"{row['welch_t']:.2f} ({row['welch_df']:.0f})"
+        test = (
+            "—" if math.isnan(row["welch_t"]) else f"{row['welch_t']:.2f} ({row['welch_df']:.0f})"
+        )
         p, z = dash(row["welch_p"], ".3g"), dash(row["thesis_z"], "+.2f")
         said = verdict(row, row["se"], int(row["n_seeds"]))
         lines.append(
@@ -806,9 +809,7 @@ def _aggregate_section(
         "",
         (
             "P(X > Y) of a run X of a method (guided, asymmetric, ...) over a partial run Y of "
-            "the same algorithm and task"
-            + _reference_clause(against)
-            + " "
+            "the same algorithm and task" + _reference_clause(against) + " "
             "(Mann-Whitney: each pair counts 1 if X > Y, 1/2 if tied), averaged over the tasks "
             "where both exist; 95% CI from a stratified bootstrap. 0.5 means no difference."
         ),
@@ -1062,8 +1063,19 @@ def _reference_algo(runs: pd.DataFrame, reference: str) -> str:
 def _no_runs() -> RunSet:
     """A run set without runs (a report made from earlier reports' runs.csv alone)."""
     return RunSet(
-        runs=pd.DataFrame(columns=["run", "path", "earlier", "curves", "task", "algorithm",
-                                   "observability", "seed", "setting"]),  # fmt: skip
+        runs=pd.DataFrame(
+            columns=[
+                "run",
+                "path",
+                "earlier",
+                "curves",
+                "task",
+                "algorithm",
+                "observability",
+                "seed",
+                "setting",
+            ]
+        ),  # fmt: skip
         episodes=pd.DataFrame(columns=["run", "step", "curve"]),
         progress=pd.DataFrame(columns=["run", "step", "entropy"]),
     )

@@ -747,9 +747,16 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                     frames[name].append(part)
             rows.append(
                 {
-                    **{c: row.get(c, np.nan) for c in ("eval_step", "eval_deterministic",
-                                                        "eval_stochastic", "wall_minutes",
-                                                        "resumed_from_step")},  # fmt: skip
+                    **{
+                        c: row.get(c, np.nan)
+                        for c in (
+                            "eval_step",
+                            "eval_deterministic",
+                            "eval_stochastic",
+                            "wall_minutes",
+                            "resumed_from_step",
+                        )
+                    },  # fmt: skip
                     "run": run,
                     "path": f"{table}{EARLIER_SEPARATOR}{row.get('path', '')}",
                     "earlier": True,

@@ -16,7 +16,15 @@ from guided_rl.analysis.runs import load_thesis_results, refuse_a_seed_in_two_so
 from guided_rl.analysis.stats import mean_se, thesis_comparison
 
 # what summary_rows reads of a run table (a report's runs.csv holds more)
-SUMMARY_INPUT_COLUMNS = ("task", "algorithm", "observability", "seed", "finished", "steps", "last40")
+SUMMARY_INPUT_COLUMNS = (
+    "task",
+    "algorithm",
+    "observability",
+    "seed",
+    "finished",
+    "steps",
+    "last40",
+)
 
 SUMMARY_COLUMNS = [
     "task",
@@ -46,7 +54,9 @@ _BOOKKEEPING = (
 def check_variant_name(variant: str) -> None:
     """A variant is a short name without spaces or commas (it is a CSV field and a label)."""
     if not variant or any(c in variant for c in " ,\n\t"):
-        raise ValueError(f"--variant must be a short name without spaces or commas, got {variant!r}")
+        raise ValueError(
+            f"--variant must be a short name without spaces or commas, got {variant!r}"
+        )
 
 
 def preset_mismatch(config: dict) -> str | None:
@@ -63,7 +73,11 @@ def preset_mismatch(config: dict) -> str | None:
             continue
         try:
             candidates = preset.runs(
-                seeds=1, seed_start=run.seed, tasks=[run.task], algos=[run.algo], regimes=[run.regime]
+                seeds=1,
+                seed_start=run.seed,
+                tasks=[run.task],
+                algos=[run.algo],
+                regimes=[run.regime],
             )
         except ValueError:
             continue
@@ -74,7 +88,9 @@ def preset_mismatch(config: dict) -> str | None:
             if closest is None or len(diff) < len(closest):
                 mine, theirs = run.to_dict(), candidate.to_dict()
                 closest = [f"{d}={mine[d]!r} (preset {theirs[d]!r})" for d in diff]
-    return "no preset has this task, algorithm and regime" if closest is None else ", ".join(closest)
+    return (
+        "no preset has this task, algorithm and regime" if closest is None else ", ".join(closest)
+    )
 
 
 def parse_variants(items: list[str] | str) -> dict[str, str]:

@@ -92,7 +92,9 @@ class _LunarLanderTask(gym.Env):
         base_info.update(info)
         return partial, reward, terminated, truncated, base_info
 
-    def _rescale(self, obs: np.ndarray, reward: float, terminated: bool) -> tuple[np.ndarray, float]:
+    def _rescale(
+        self, obs: np.ndarray, reward: float, terminated: bool
+    ) -> tuple[np.ndarray, float]:
         """Hook for another observation scale (and the reward shaping that follows from it)."""
         return obs, reward
 
@@ -223,7 +225,9 @@ class LunarLanderPOMDP(_LunarLanderTask):
         obs, _ = self._rescale(obs, 0.0, False)
         return self._views(obs)
 
-    def _rescale(self, obs: np.ndarray, reward: float, terminated: bool) -> tuple[np.ndarray, float]:
+    def _rescale(
+        self, obs: np.ndarray, reward: float, terminated: bool
+    ) -> tuple[np.ndarray, float]:
         if self.y_scale == "v3":
             return obs, reward
         scaled = obs.copy()

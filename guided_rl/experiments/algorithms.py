@@ -204,9 +204,19 @@ def constructor_keywords(cls) -> set[str]:
 
 
 _POSITIVE_INTS = (
-    "n_steps", "batch_size", "n_epochs", "buffer_size", "cg_max_steps", "n_critic_updates",
-    "line_search_max_iter", "gradient_steps", "target_update_interval", "eta_search_iters",
-    "fisher_subsample", "n_eta_rounds", "dataset_size",
+    "n_steps",
+    "batch_size",
+    "n_epochs",
+    "buffer_size",
+    "cg_max_steps",
+    "n_critic_updates",
+    "line_search_max_iter",
+    "gradient_steps",
+    "target_update_interval",
+    "eta_search_iters",
+    "fisher_subsample",
+    "n_eta_rounds",
+    "dataset_size",
 )
 _NON_NEGATIVE_INTS = ("learning_starts",)
 # name -> (low, high, low included, high included)
@@ -276,7 +286,9 @@ def student_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: dic
             hint = OWNED_BY_GRL.get(key, "use --teacher RUN")
             raise ValueError(f"distill: {key} is set by grl, not by --set; {hint}")
         if key not in accepted:
-            raise ValueError(f"distill (DAgger) has no parameter {key!r}{did_you_mean(key, accepted)}")
+            raise ValueError(
+                f"distill (DAgger) has no parameter {key!r}{did_you_mean(key, accepted)}"
+            )
     spec = ALGORITHMS[algo]
     teacher = spec.defaults(task, discrete)
     net = teacher.get("policy_kwargs", {}).get("net_arch", [32, 32])

@@ -131,7 +131,11 @@ class TrainConfig:
             )
         if self.teacher is not None and self.teacher_steps is not None:
             raise ValueError("give --teacher RUN or --teacher-steps N, not both")
-        if method.teacher and self.algo in ALGORITHMS and ALGORITHMS[self.algo].policy != "MlpPolicy":
+        if (
+            method.teacher
+            and self.algo in ALGORITHMS
+            and ALGORITHMS[self.algo].policy != "MlpPolicy"
+        ):
             # The student (guided_rl/algos/distill.py) is a feed-forward policy, and a
             # recurrent teacher would need its memory carried through the student's rollouts.
             feedforward = ", ".join(a for a, s in ALGORITHMS.items() if s.policy == "MlpPolicy")

@@ -132,9 +132,7 @@ def rate_config(config: TrainConfig) -> TrainConfig:
     return own_teacher(config) if config.teacher_steps else config
 
 
-def project(
-    runs: list[tuple[TrainConfig, int]], remeasure: bool = False, echo=print
-) -> Cost:
+def project(runs: list[tuple[TrainConfig, int]], remeasure: bool = False, echo=print) -> Cost:
     """Core-hours of ``runs`` (config, steps still to train), measuring each distinct setting
     once unless this machine's cache has it (each at the rate of :func:`rate_config`)."""
     keyed = [(rate_key(c), c, steps) for c, steps in ((rate_config(c), s) for c, s in runs)]

@@ -30,8 +30,18 @@ from guided_rl.experiments.config import TrainConfig
 VIEWS = ("test", "full", "partial")
 EVAL_CSV = "grl_eval.csv"
 EVAL_CSV_FIELDS = (
-    "step", "source", "view", "policy", "episodes", "seed", "metric", "mean", "stderr",
-    "mean_return", "mean_discounted_return", "mean_length",
+    "step",
+    "source",
+    "view",
+    "policy",
+    "episodes",
+    "seed",
+    "metric",
+    "mean",
+    "stderr",
+    "mean_return",
+    "mean_discounted_return",
+    "mean_length",
 )
 
 
@@ -131,20 +141,22 @@ def evaluate_run(
             )
             values = np.asarray(results[run.metric])
             stderr = float(values.std(ddof=1) / math.sqrt(episodes)) if episodes > 1 else 0.0
-            rows.append({
-                "step": run.step,
-                "source": run.source,
-                "view": view,
-                "policy": policy,
-                "episodes": episodes,
-                "seed": first,
-                "metric": run.metric,
-                "mean": float(values.mean()),
-                "stderr": stderr,
-                "mean_return": float(np.mean(results["return"])),
-                "mean_discounted_return": float(np.mean(results["discounted_return"])),
-                "mean_length": float(np.mean(results["length"])),
-            })
+            rows.append(
+                {
+                    "step": run.step,
+                    "source": run.source,
+                    "view": view,
+                    "policy": policy,
+                    "episodes": episodes,
+                    "seed": first,
+                    "metric": run.metric,
+                    "mean": float(values.mean()),
+                    "stderr": stderr,
+                    "mean_return": float(np.mean(results["return"])),
+                    "mean_discounted_return": float(np.mean(results["discounted_return"])),
+                    "mean_length": float(np.mean(results["length"])),
+                }
+            )
     finally:
         env.close()
     return rows

@@ -65,7 +65,13 @@ def finished_elsewhere(runs: list[SweepRun], tables: list[str | Path]) -> dict[s
     for table in tables:
         frame = read_runs_csv(table)
         for row in frame[frame["finished"]].itertuples(index=False):
-            key = (row.task, row.algorithm, row.observability, int(row.seed), int(float(row.budget)))
+            key = (
+                row.task,
+                row.algorithm,
+                row.observability,
+                int(row.seed),
+                int(float(row.budget)),
+            )
             setting = getattr(row, "setting", None)
             done.setdefault(key, (str(table), setting if isinstance(setting, str) else None))
     found = {}
@@ -135,7 +141,9 @@ def run_sweep(
     todo = [r for r in here if r.name not in elsewhere]
     status = {r.name: "finished" for r in runs if r not in todo}
     resumable = sum(run_state(r.out) == "resumable" for r in todo)
-    where = f" ({len(elsewhere)} of them in {', '.join(map(str, finished_in))})" if elsewhere else ""
+    where = (
+        f" ({len(elsewhere)} of them in {', '.join(map(str, finished_in))})" if elsewhere else ""
+    )
     echo(
         f"grl sweep: {len(runs)} runs, {len(status)} finished{where}, {len(todo)} to do "
         f"({resumable} to resume), backend {backend}"

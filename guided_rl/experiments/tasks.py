@@ -132,9 +132,9 @@ def make_task(
     from guided_rl.experiments.checkpoint import wrapper_layers
     from guided_rl.wrappers.partial import MaskedObservation, NoisyObservation, PartialObservation
 
-    if any(isinstance(layer, PartialObservation) for layer in wrapper_layers(env)) or task.startswith(
-        "guided_rl/"
-    ):
+    if any(
+        isinstance(layer, PartialObservation) for layer in wrapper_layers(env)
+    ) or task.startswith("guided_rl/"):
         env.close()
         raise ValueError(
             f"--hide/--noise make a task of a fully observable env; {task} already has a "
@@ -148,4 +148,3 @@ def make_task(
         env.close()
         flag = f"--hide {hide}" if hide is not None else f"--noise {noise}"
         raise ValueError(f"{flag} on {task}: {err}") from None
-

@@ -367,6 +367,7 @@ def code_identity(folder: Path = PACKAGE_FOLDER) -> tuple[str | None, bool]:
     ``(None, False)`` outside a git checkout. Computed once per process, at its first call,
     which :func:`train` makes before anything else: a commit made while a run trains is not the
     code that run imported."""
+
     def git(*args: str) -> str | None:
         try:
             done = subprocess.run(

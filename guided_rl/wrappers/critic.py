@@ -47,7 +47,9 @@ class CriticObservation(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: HistoryObservation, extra: Extra, hidden: bool = False):
         gym.utils.RecordConstructorArgs.__init__(self, extra=extra, hidden=hidden)
         if not isinstance(env, HistoryObservation):
-            raise TypeError(f"CriticObservation wraps a HistoryObservation, got {type(env).__name__}")
+            raise TypeError(
+                f"CriticObservation wraps a HistoryObservation, got {type(env).__name__}"
+            )
         if extra not in EXTRAS:
             raise ValueError(f"unknown critic extra {extra!r}; expected one of {EXTRAS}")
         gym.Wrapper.__init__(self, env)

@@ -71,9 +71,12 @@ class _Batch:
 def _flat_grad(out: th.Tensor, params: list[th.nn.Parameter], **kwargs: Any) -> th.Tensor:
     """Flat gradient with zeros for unused parameters (keeps the [β, θ] layout)."""
     grads = th.autograd.grad(out, params, allow_unused=True, **kwargs)
-    return th.cat([
-        (g if g is not None else th.zeros_like(p)).reshape(-1) for g, p in zip(grads, params, strict=True)
-    ])
+    return th.cat(
+        [
+            (g if g is not None else th.zeros_like(p)).reshape(-1)
+            for g, p in zip(grads, params, strict=True)
+        ]
+    )
 
 
 def make_fvp(
@@ -187,8 +190,12 @@ class COPOS(TRPO):
         if use_sde:
             raise ValueError("COPOS does not support gSDE (use_sde=True)")
         if isinstance(entropy_bound, str) and entropy_bound not in ("auto", "thesis"):
-            raise ValueError(f"entropy_bound must be a float >= 0, 'auto', 'thesis' or None, got {entropy_bound!r}")
-        if isinstance(entropy_bound, (int, float)) and (not math.isfinite(entropy_bound) or entropy_bound < 0):
+            raise ValueError(
+                f"entropy_bound must be a float >= 0, 'auto', 'thesis' or None, got {entropy_bound!r}"
+            )
+        if isinstance(entropy_bound, (int, float)) and (
+            not math.isfinite(entropy_bound) or entropy_bound < 0
+        ):
             raise ValueError(f"entropy_bound must be >= 0, got {entropy_bound}")
         if fisher_subsample < 1:
             raise ValueError(f"fisher_subsample must be >= 1, got {fisher_subsample}")
@@ -227,8 +234,12 @@ class COPOS(TRPO):
             )
         if getattr(self, "action_space", None) is not None:
             self._check_action_space(self.action_space)
-        if not (isinstance(self.policy_class, type) and issubclass(self.policy_class, CompatiblePolicy)):
-            raise TypeError(f"COPOS needs a CompatiblePolicy (or 'MlpPolicy'), got {self.policy_class}")
+        if not (
+            isinstance(self.policy_class, type) and issubclass(self.policy_class, CompatiblePolicy)
+        ):
+            raise TypeError(
+                f"COPOS needs a CompatiblePolicy (or 'MlpPolicy'), got {self.policy_class}"
+            )
         self.mode = mode
         self.entropy_bound = entropy_bound
         self.fisher_subsample = int(fisher_subsample)
@@ -290,7 +301,9 @@ class COPOS(TRPO):
         """Train; resolves ``entropy_bound='auto'`` from ``total_timesteps`` first (§6,
         copos_reference pitfall 9). With ``reset_num_timesteps=False`` an already resolved β is
         kept, so the entropy schedule continues past the planned budget."""
-        if self.entropy_bound_spec == "auto" and (reset_num_timesteps or self.resolved_entropy_bound is None):
+        if self.entropy_bound_spec == "auto" and (
+            reset_num_timesteps or self.resolved_entropy_bound is None
+        ):
             batch = self.n_steps * self.n_envs
             # SB3 stops once num_timesteps ≥ T, i.e. after ceil(T / batch) iterations
             # (copos_reference pitfall 9)
@@ -338,7 +351,9 @@ class COPOS(TRPO):
                 logits, f_jvp = policy.logits_jvp(batch.x, w)
                 logp = th.log_softmax(logits.double(), dim=-1)
                 h_old = float(-(logp.exp() * logp).sum(-1).mean())
-                return DiscreteDualInputs(logp_old=logp.cpu().numpy(), F=f_jvp.double().cpu().numpy(), H_old=h_old)
+                return DiscreteDualInputs(
+                    logp_old=logp.cpu().numpy(), F=f_jvp.double().cpu().numpy(), H_old=h_old
+                )
             w_beta, w_theta = policy.split(w)
             w_p, w_k = policy.split_theta(w_theta)
             phi, f = policy.features_jvp(batch.x, w_beta)
@@ -353,7 +368,10 @@ class COPOS(TRPO):
             )
 
     def _solve(
-        self, inp: DiscreteDualInputs | GaussianDualInputs, beta: float | None, eta_hat: float | None = None
+        self,
+        inp: DiscreteDualInputs | GaussianDualInputs,
+        beta: float | None,
+        eta_hat: float | None = None,
     ) -> DualSolution:
         """§4.4 settings: first solve (eta_hat None) or re-solve with η pinned to η̂ ± 1e-3."""
         kind = "discrete" if self.discrete else "gaussian"
@@ -361,14 +379,29 @@ class COPOS(TRPO):
         omega0 = 0.5 if self.discrete else 2.0
         if eta_hat is None:
             x0 = (1.0, 0.5) if self.discrete else (0.5, 2.0)
-            return solve_dual(kind, inp, self.target_kl, beta, x0=x0, eta_bounds=(ETA_FLOOR, None), ftol=1e-12, safe=safe)
+            return solve_dual(
+                kind,
+                inp,
+                self.target_kl,
+                beta,
+                x0=x0,
+                eta_bounds=(ETA_FLOOR, None),
+                ftol=1e-12,
+                safe=safe,
+            )
         lo = eta_hat - 1e-3
         if not self.discrete:
             # the Gaussian re-solve floors η; the discrete one does not (copos_reference pitfall 5)
             lo = max(lo, 1e-12)
         return solve_dual(
-            kind, inp, self.target_kl, beta, x0=(eta_hat, omega0), eta_bounds=(lo, eta_hat + 1e-3),
-            ftol=1e-16, safe=safe,
+            kind,
+            inp,
+            self.target_kl,
+            beta,
+            x0=(eta_hat, omega0),
+            eta_bounds=(lo, eta_hat + 1e-3),
+            ftol=1e-16,
+            safe=safe,
         )
 
     def _candidate(
@@ -404,7 +437,13 @@ class COPOS(TRPO):
         return surr, kl, ent
 
     def _natural_step(
-        self, batch: _Batch, flat_old: th.Tensor, w: th.Tensor, fvp: Any, beta: float | None, h_old: float
+        self,
+        batch: _Batch,
+        flat_old: th.Tensor,
+        w: th.Tensor,
+        fvp: Any,
+        beta: float | None,
+        h_old: float,
     ) -> tuple[th.Tensor | None, int]:
         """Safe mode's fallback instead of a revert: the COPOS step with ω = 0 along w, i.e.
         ``θ_old + 2⁻ᵏ·w/η_nat`` with ``η_nat = sqrt(wᵀ(F+λI)w / 2ε)``, for k = 0..9. The first
@@ -470,13 +509,22 @@ class COPOS(TRPO):
             old = tuple(t.detach().clone() for t in policy.dist_params_from(x))
             logp_old = policy.log_prob_from(old, actions)
             h_old = float(policy.entropy_from(old).mean())
-        batch = _Batch(x=x, actions=actions, adv=adv.to(x.dtype), returns=data.returns, old=old, logp_old=logp_old)
+        batch = _Batch(
+            x=x,
+            actions=actions,
+            adv=adv.to(x.dtype),
+            returns=data.returns,
+            old=old,
+            logp_old=logp_old,
+        )
         self.last_entropy = h_old
 
         # entropy bound β; discrete 'auto' uses H₀ averaged over the first batch (§11)
         if self.entropy_bound_spec == "auto" and self.resolved_entropy_bound is None:
             if self._auto_n_iter is None:
-                raise RuntimeError("entropy_bound='auto' needs learn(total_timesteps) to be resolved")
+                raise RuntimeError(
+                    "entropy_bound='auto' needs learn(total_timesteps) to be resolved"
+                )
             h0 = h_old if self.discrete else float(self._initial_entropy)  # type: ignore[arg-type]
             self.resolved_entropy_bound = 2.0 * h0 / self._auto_n_iter
         beta = self.resolved_entropy_bound
@@ -524,12 +572,16 @@ class COPOS(TRPO):
             for _ in range(rounds):
                 omega_now = omega
 
-                def evaluate(eta_try: float, omega_now: float = omega_now) -> tuple[float, float, Any]:
+                def evaluate(
+                    eta_try: float, omega_now: float = omega_now
+                ) -> tuple[float, float, Any]:
                     cand = self._candidate(flat_old, w, eta_try, omega_now, eta_beta_floor)
                     surr, kl, _ = self._evaluate(batch, cand)
                     return surr, kl, cand
 
-                search = eta_search(eta, evaluate, eps, n_trials=self.eta_search_iters, ratio_bounds=self.eta_ratio)
+                search = eta_search(
+                    eta, evaluate, eps, n_trials=self.eta_search_iters, ratio_bounds=self.eta_ratio
+                )
                 eta = search.eta
                 # the parameters are "restored" (candidates never touched them); re-solve ω
                 sol = self._solve(inp, beta, eta_hat=eta)
@@ -548,7 +600,11 @@ class COPOS(TRPO):
             applied = self._candidate(flat_old, w, eta, omega, eta_beta_floor)
             surr_new, kl_new, _ = self._evaluate(batch, applied)
             if safe:
-                final_ok = math.isfinite(kl_new) and math.isfinite(surr_new) and kl_new <= self.safe_kl_factor * eps
+                final_ok = (
+                    math.isfinite(kl_new)
+                    and math.isfinite(surr_new)
+                    and kl_new <= self.safe_kl_factor * eps
+                )
                 degenerate = solutions[0].eta <= _ETA_DEGENERATE or not search.accepted
                 if not degenerate and not final_ok:
                     applied, step_path = search.best, "search_best"  # a COPOS step with KL < ε
@@ -579,10 +635,19 @@ class COPOS(TRPO):
             self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten()
         )
         info.update(
-            eta=eta, omega=omega, kl=kl_applied, search_kl=search_kl, entropy_before=h_old,
-            entropy_after=h_new, surrogate_gain=surr_applied - float(batch.adv.mean()),
-            dual_success=dual_success, search_accepted=search_accepted, reverted=reverted,
-            eta_beta_floor=eta_beta_floor, entropy_bound=beta, step_path=step_path,
+            eta=eta,
+            omega=omega,
+            kl=kl_applied,
+            search_kl=search_kl,
+            entropy_before=h_old,
+            entropy_after=h_new,
+            surrogate_gain=surr_applied - float(batch.adv.mean()),
+            dual_success=dual_success,
+            search_accepted=search_accepted,
+            reverted=reverted,
+            eta_beta_floor=eta_beta_floor,
+            entropy_bound=beta,
+            step_path=step_path,
             backtracks=backtracks,
         )
         self.last_train_info = info

@@ -163,7 +163,9 @@ def gaussian_candidate_valid(eta: float, omega: float, inp: GaussianDualInputs) 
     )
 
 
-def gaussian_pi_star(eta: float, omega: float, inp: GaussianDualInputs) -> tuple[np.ndarray, np.ndarray]:
+def gaussian_pi_star(
+    eta: float, omega: float, inp: GaussianDualInputs
+) -> tuple[np.ndarray, np.ndarray]:
     """π*(·|s) = N(h_s/Λ, precision Λ/(η+ω)) (§4.3); returns (mean (N, A), precision (A,))."""
     lam = eta * inp.p + inp.w_p  # Λ ("Haa")
     h = eta * inp.p * inp.m + inp.u  # h_s ("ha")
@@ -180,7 +182,11 @@ def gaussian_log_partition(
     c = eta + omega
     lam = eta * inp.p + inp.w_p  # Λ ("Haa")
     if stable:
-        quad = 0.5 * (2.0 * eta * inp.p * inp.m * inp.u + inp.u**2 - eta * inp.p * inp.w_p * inp.m**2) / lam
+        quad = (
+            0.5
+            * (2.0 * eta * inp.p * inp.m * inp.u + inp.u**2 - eta * inp.p * inp.w_p * inp.m**2)
+            / lam
+        )
     else:
         h = eta * inp.p * inp.m + inp.u  # h_s ("ha")
         quad = 0.5 * (h**2 / lam - eta * inp.p * inp.m**2)
@@ -202,7 +208,11 @@ def gaussian_dual(
     """G(η,ω) and its analytic gradient for the Gaussian policy (§4.3, §4.1 identities)."""
     c = eta + omega
     lam = eta * inp.p + inp.w_p
-    g = eta * eps - omega * (inp.H_old - beta) + float(np.mean(gaussian_log_partition(eta, omega, inp, stable)))
+    g = (
+        eta * eps
+        - omega * (inp.H_old - beta)
+        + float(np.mean(gaussian_log_partition(eta, omega, inp, stable)))
+    )
     # Gradient by the §4.1 identities
     mean_star, prec_star = gaussian_pi_star(eta, omega, inp)
     ratio = inp.p / prec_star  # σ*² / σ_old²
@@ -311,8 +321,13 @@ def solve_dual(
         # 1e-12 (η+ω) < Λ_i = η p_i + w_p,i < 1e12 (η+ω), which implies Λ ≻ 0.
         margin = 1e-10
         if not fix_omega:
-            constraints.append({"type": "ineq", "fun": lambda x: np.array([x[0] + x[1] - margin]),
-                                "jac": lambda x: np.array([[1.0, 1.0]])})
+            constraints.append(
+                {
+                    "type": "ineq",
+                    "fun": lambda x: np.array([x[0] + x[1] - margin]),
+                    "jac": lambda x: np.array([[1.0, 1.0]]),
+                }
+            )
         if gaussian:
             g_inp: GaussianDualInputs = inp  # type: ignore[assignment]
             p, wp = g_inp.p, g_inp.w_p
@@ -339,13 +354,21 @@ def solve_dual(
 
             def jac_hi(x: np.ndarray, value: np.ndarray = jac_hi_value) -> np.ndarray:
                 return value
-            constraints += [{"type": "ineq", "fun": lam_lo, "jac": jac_lo},
-                            {"type": "ineq", "fun": lam_hi, "jac": jac_hi}]
+
+            constraints += [
+                {"type": "ineq", "fun": lam_lo, "jac": jac_lo},
+                {"type": "ineq", "fun": lam_hi, "jac": jac_hi},
+            ]
 
     bounds = [(lo, hi)] if fix_omega else [(lo, hi), (omega_lower, None)]
     start = np.array([eta0] if fix_omega else [eta0, omega0])
     res = minimize(
-        objective, start, method="SLSQP", jac=True, bounds=bounds, constraints=constraints,
+        objective,
+        start,
+        method="SLSQP",
+        jac=True,
+        bounds=bounds,
+        constraints=constraints,
         options={"ftol": ftol, "maxiter": maxiter},
     )
     eta = float(res.x[0])
@@ -358,6 +381,11 @@ def solve_dual(
     if entropy_off:
         omega = 0.0
     return DualSolution(
-        eta=eta, omega=omega, success=success, fun=float(res.fun), message=str(res.message),
-        nit=int(getattr(res, "nit", 0)), info={"x0": (eta0, omega0), "valid": valid},
+        eta=eta,
+        omega=omega,
+        success=success,
+        fun=float(res.fun),
+        message=str(res.message),
+        nit=int(getattr(res, "nit", 0)),
+        info={"x0": (eta0, omega0), "valid": valid},
     )

@@ -89,7 +89,9 @@ def categorical_entropy(logits: th.Tensor) -> th.Tensor:
     return -(logp.exp() * logp).sum(dim=-1)
 
 
-def gaussian_kl(mean_p: th.Tensor, prec_p: th.Tensor, mean_q: th.Tensor, prec_q: th.Tensor) -> th.Tensor:
+def gaussian_kl(
+    mean_p: th.Tensor, prec_p: th.Tensor, mean_q: th.Tensor, prec_q: th.Tensor
+) -> th.Tensor:
     """Per-state KL(p‖q) of diagonal Gaussians given means (N, A) and precisions (A,), summed over
     action dimensions (§0.7). NaN when a precision is not positive (copos_reference pitfall 7)."""
     ratio = prec_q / prec_p  # σ_p² / σ_q²
@@ -154,7 +156,9 @@ class CompatiblePolicy(BasePolicy):
         critic_input: tuple[int, int] | None = None,
     ):
         if use_sde:
-            raise ValueError("COPOS / CompatiblePolicy does not support gSDE: use_sde must be False")
+            raise ValueError(
+                "COPOS / CompatiblePolicy does not support gSDE: use_sde must be False"
+            )
         if squash_output:
             raise ValueError("CompatiblePolicy does not support squash_output=True")
         if not isinstance(action_space, (spaces.Discrete, spaces.Box)):
@@ -162,7 +166,9 @@ class CompatiblePolicy(BasePolicy):
                 f"CompatiblePolicy supports only Discrete and Box action spaces, got {action_space}"
             )
         if isinstance(observation_space, spaces.Dict):
-            raise ValueError(f"CompatiblePolicy does not support Dict observation spaces: {observation_space}")
+            raise ValueError(
+                f"CompatiblePolicy does not support Dict observation spaces: {observation_space}"
+            )
         if optimizer_kwargs is None:
             optimizer_kwargs = {"eps": 1e-8} if optimizer_class == th.optim.Adam else {}
         super().__init__(
@@ -192,9 +198,13 @@ class CompatiblePolicy(BasePolicy):
 
     # ------------------------------------------------------------------ construction
     def _build(self, lr_schedule: Schedule) -> None:
-        obs_dim = int(np.prod(preprocess_obs(
-            th.as_tensor(self.observation_space.sample()[None]), self.observation_space
-        ).shape[1:]))
+        obs_dim = int(
+            np.prod(
+                preprocess_obs(
+                    th.as_tensor(self.observation_space.sample()[None]), self.observation_space
+                ).shape[1:]
+            )
+        )
         self.obs_dim = obs_dim
         # Running mean/std filter (§2): sum 0, sum of squares 1e-2, count 1e-2; float64.
         self.register_buffer("obs_sum", th.zeros(obs_dim, dtype=th.float64))
@@ -275,7 +285,9 @@ class CompatiblePolicy(BasePolicy):
         self.__dict__["_filter_cache"] = None
         return super()._apply(*args, **kwargs)
 
-    def _params_cached(self) -> tuple[tuple[nn.Parameter, ...], tuple[nn.Parameter, ...], tuple[str, ...]]:
+    def _params_cached(
+        self,
+    ) -> tuple[tuple[nn.Parameter, ...], tuple[nn.Parameter, ...], tuple[str, ...]]:
         cache = self.__dict__.get("_param_cache")
         if cache is None:
             named = list(self.pi_features.named_parameters())
@@ -423,7 +435,8 @@ class CompatiblePolicy(BasePolicy):
             return dist
         mean, prec = dist_params
         log_std = -0.5 * th.log(prec)  # log σ = −½ log prec (§2)
-        action_std = th.ones_like(mean) * log_std.exp()  # as DiagGaussianDistribution.proba_distribution
+        # as DiagGaussianDistribution.proba_distribution
+        action_std = th.ones_like(mean) * log_std.exp()
         dist.distribution = Normal(mean, action_std, validate_args=False)  # type: ignore[attr-defined]
         return dist
 
@@ -466,7 +479,9 @@ class CompatiblePolicy(BasePolicy):
         assert self.discrete, "logits_jvp is only defined for the discrete policy"
         params = [p.detach() for p in self.policy_params()]
         tangents = [t.to(p.dtype) for t, p in zip(self.unflatten(w), params, strict=True)]
-        return jvp(lambda *ps: self.dist_params_from(x, list(ps))[0], tuple(params), tuple(tangents))
+        return jvp(
+            lambda *ps: self.dist_params_from(x, list(ps))[0], tuple(params), tuple(tangents)
+        )
 
     def natural_params(self) -> tuple[th.Tensor, th.Tensor]:
         """(prec, ktprec) of the Gaussian policy."""
@@ -488,7 +503,9 @@ class CompatiblePolicy(BasePolicy):
         x = self.preprocess(obs)
         return self.value_net(self.vf_features(x.to(self.value_net.weight.dtype)))
 
-    def forward(self, obs: th.Tensor, deterministic: bool = False) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    def forward(
+        self, obs: th.Tensor, deterministic: bool = False
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """Sample actions; return (actions, values, log-probabilities)."""
         x = self.preprocess(obs)
         dist = self._distribution_from_params(self.dist_params_from(x))
@@ -500,7 +517,9 @@ class CompatiblePolicy(BasePolicy):
     def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
         return self.get_distribution(observation).get_actions(deterministic=deterministic)
 
-    def evaluate_actions(self, obs: PyTorchObs, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+    def evaluate_actions(
+        self, obs: PyTorchObs, actions: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """(values, log π(a|s), entropy) for raw observations and actions."""
         x = self.preprocess(obs)
         dist_params = self.dist_params_from(x)

@@ -74,7 +74,12 @@ def eta_search(
     result.eta = eta
     # "if best is None or best's kl ≥ ε: keep (θ0, β0)"
     if best is not None and best_kl < eps:
-        result.accepted, result.best, result.best_kl, result.best_gain = True, best, best_kl, best_gain
+        result.accepted, result.best, result.best_kl, result.best_gain = (
+            True,
+            best,
+            best_kl,
+            best_gain,
+        )
     return result
 
 
