@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
@@ -541,6 +542,44 @@ def _eval(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
+def _add_imitation(sub) -> None:
+    p = sub.add_parser(
+        "imitation",
+        help="how closely a distill student follows its teacher, where the view hides and not",
+        description="Play deterministic test episodes of a distill run's student and label each "
+        "step with its teacher's action on the full history (never executed); print the gap "
+        "(mean squared action difference and the share of the teacher's action variance the "
+        "student reproduces, or the share of differing discrete actions) on the steps whose "
+        "partial view equals the full view and on those where it hides something "
+        "(docs/methods.md, distill).",
+    )
+    p.add_argument("run", help="a distill run folder (its teacher: --teacher or its teacher/)")
+    p.add_argument("--episodes", type=int, default=10, help="episodes (default 10)")
+    p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
+
+
+def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
+    from guided_rl.experiments.imitation import (
+        check_episodes,
+        imitation,
+        imitation_table,
+        teacher_folder,
+    )
+    from guided_rl.experiments.loading import load
+
+    check_episodes(args.episodes)
+    run = load(args.run)
+    teacher = teacher_folder(run)  # a wrong run or a missing teacher fails before playing
+    result = imitation(run, episodes=args.episodes, seed=args.seed)
+    print(
+        f"grl imitation: {run.path} at step {run.step} ({run.source}) against its teacher "
+        f"{teacher}, {args.episodes} episodes from seed {result.first_seed}, "
+        f"the student's {run.metric} {statistics.fmean(result.returns[run.metric]):.2f}"
+    )
+    print("\n".join(imitation_table(result)))
+    return 0
+
+
 def _add_record(sub) -> None:
     p = sub.add_parser(
         "record",
@@ -626,6 +665,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep(sub)
     _add_report(sub)
     _add_eval(sub)
+    _add_imitation(sub)
     _add_record(sub)
     summ = sub.add_parser(
         "summary",
@@ -683,6 +723,7 @@ COMMANDS = {
     "sweep": _sweep,
     "report": _report,
     "eval": _eval,
+    "imitation": _imitation,
     "record": _record,
     "summary": _summary,
     "compare": _compare,
