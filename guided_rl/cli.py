@@ -556,6 +556,9 @@ def _add_imitation(sub) -> None:
     p.add_argument("run", help="a distill run folder (its teacher: --teacher or its teacher/)")
     p.add_argument("--episodes", type=int, default=10, help="episodes (default 10)")
     p.add_argument("--seed", type=int, help="first episode seed (default: the run's own)")
+    p.add_argument(
+        "--csv", help="also write one row per step (episode, step, hidden, both actions) here"
+    )
 
 
 def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
@@ -564,10 +567,15 @@ def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
         imitation,
         imitation_table,
         teacher_folder,
+        write_steps,
     )
     from guided_rl.experiments.loading import load
 
     check_episodes(args.episodes)
+    if args.csv and Path(args.csv).is_dir():
+        raise ValueError(f"--csv {args.csv} is a folder; give a file name")
+    if args.csv and not Path(args.csv).resolve().parent.is_dir():
+        raise ValueError(f"--csv {args.csv}: its folder does not exist")
     run = load(args.run)
     teacher = teacher_folder(run)  # a wrong run or a missing teacher fails before playing
     result = imitation(run, episodes=args.episodes, seed=args.seed)
@@ -577,6 +585,9 @@ def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
         f"the student's {run.metric} {statistics.fmean(result.returns[run.metric]):.2f}"
     )
     print("\n".join(imitation_table(result)))
+    if args.csv:
+        write_steps(result, args.csv)
+        print(f"  {len(result.hidden)} steps written to {args.csv}")
     return 0
 
 

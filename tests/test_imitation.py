@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import guided_rl
@@ -77,10 +78,28 @@ def test_the_command_prints_both_groups_and_refuses_what_is_not_a_distill_run(
     lander, tmp_path, capsys
 ):
     student, teacher = lander
-    assert main(["imitation", str(student), "--episodes", "1"]) == 0
+    steps = tmp_path / "steps.csv"
+    assert main(["imitation", str(student), "--episodes", "2", "--csv", str(steps)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith(f"grl imitation: {student} at step 256") and "return" in lines[0]
-    assert [line.split()[0] for line in lines[1:]] == ["steps", "complete", "hidden"]
+    assert [line.split()[0] for line in lines[1:4]] == ["steps", "complete", "hidden"]
+    result = imitation(guided_rl.load(student), episodes=2)
+    rows = pd.read_csv(steps)
+    assert lines[4] == f"  {len(rows)} steps written to {steps}"
+    assert list(rows.columns) == [
+        "episode", "seed", "step", "hidden", "student_0", "student_1", "teacher_0", "teacher_1"
+    ]  # fmt: skip
+    np.testing.assert_array_equal(rows["hidden"], result.hidden)
+    np.testing.assert_allclose(rows[["student_0", "student_1"]], result.student, rtol=1e-6)
+    np.testing.assert_allclose(rows[["teacher_0", "teacher_1"]], result.teacher, rtol=1e-6)
+    lengths = rows.groupby("episode")["step"].agg(["min", "max", "count"])
+    assert (lengths["min"] == 0).all() and (lengths["max"] + 1 == lengths["count"]).all()
+    assert len(lengths) == 2 and rows["seed"].unique().tolist() == [
+        result.first_seed + i for i in (0, 1)
+    ]
+
+    assert main(["imitation", str(student), "--csv", str(tmp_path / "no" / "steps.csv")]) == 2
+    assert "--csv" in capsys.readouterr().err and not (tmp_path / "no").exists()
 
     assert main(["imitation", str(teacher)]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -58,6 +58,8 @@ class Imitation:
     student's alone."""
     discrete: bool
     first_seed: int
+    episode: np.ndarray
+    """Per step: the episode it belongs to (0 for the one seeded ``first_seed``)."""
 
     def group(self, name: str) -> ImitationGroup:
         """The gap on the steps of group ``name`` (:data:`GROUPS`)."""
@@ -117,13 +119,14 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
     newest_view = env.get_wrapper_attr("newest_view")
     space = env.action_space
     discrete = isinstance(space, spaces.Discrete)
-    hidden, student, teacher = [], [], []
+    hidden, student, teacher, episode_of = [], [], [], []
     returns: dict[str, list[float]] = {"return": [], "discounted_return": []}
     try:
         for episode in range(episodes):
             obs, info = env.reset(seed=first + episode)
             done, total, discounted, discount = False, 0.0, 0.0, 1.0
             while not done:
+                episode_of.append(episode)
                 hidden.append(
                     not np.array_equal(
                         newest_view(info["partial_obs"]), newest_view(info["full_obs"])
@@ -146,8 +149,38 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
     finally:
         env.close()
     return Imitation(
-        np.asarray(hidden), np.asarray(student), np.asarray(teacher), returns, discrete, first
+        np.asarray(hidden),
+        np.asarray(student),
+        np.asarray(teacher),
+        returns,
+        discrete,
+        first,
+        np.asarray(episode_of),
     )
+
+
+def write_steps(result: Imitation, path: str | Path) -> None:
+    """One CSV row per step of ``result``: ``episode``, ``seed``, ``step`` (from 0 in its
+    episode), ``hidden`` (0/1), then ``student_i`` and ``teacher_i`` per action dimension."""
+    import csv
+
+    starts = np.flatnonzero(np.r_[True, result.episode[1:] != result.episode[:-1]])
+    step = np.arange(len(result.episode)) - np.repeat(
+        starts, np.diff(np.r_[starts, len(result.episode)])
+    )
+    width = result.student.shape[1]
+    header = ["episode", "seed", "step", "hidden"]
+    header += [f"student_{i}" for i in range(width)] + [f"teacher_{i}" for i in range(width)]
+    with open(path, "w", newline="") as handle:
+        out = csv.writer(handle)
+        out.writerow(header)
+        for i in range(len(result.episode)):
+            episode = int(result.episode[i])
+            out.writerow(
+                [episode, result.first_seed + episode, int(step[i]), int(result.hidden[i])]
+                + [f"{v:.7g}" for v in result.student[i]]
+                + [f"{v:.7g}" for v in result.teacher[i]]
+            )
 
 
 def imitation_table(result: Imitation) -> list[str]:
