@@ -104,7 +104,8 @@ def check_episodes(episodes: object) -> None:
 def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Imitation:
     """Play ``episodes`` deterministic test episodes of the distill student ``run`` (seeded as
     its own evaluations unless ``seed`` is given) and label each step with its teacher's action
-    (module docstring)."""
+    (module docstring). ``run.model`` is pointed at its teacher's folder as
+    :func:`teacher_folder` finds it (the training may have named it from another directory)."""
     from guided_rl.experiments.evaluation import evaluation_seed, seed_policy_sampling
     from guided_rl.experiments.train import make_env
 
