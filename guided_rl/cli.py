@@ -566,7 +566,6 @@ def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
         check_episodes,
         imitation,
         imitation_table,
-        teacher_folder,
         write_steps,
     )
     from guided_rl.experiments.loading import load
@@ -577,11 +576,11 @@ def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
     if args.csv and not Path(args.csv).resolve().parent.is_dir():
         raise ValueError(f"--csv {args.csv}: its folder does not exist")
     run = load(args.run)
-    teacher = teacher_folder(run)  # a wrong run or a missing teacher fails before playing
+    # a wrong run or a missing teacher fails inside, before an episode is played
     result = imitation(run, episodes=args.episodes, seed=args.seed)
     print(
         f"grl imitation: {run.path} at step {run.step} ({run.source}) against its teacher "
-        f"{teacher}, {args.episodes} episodes from seed {result.first_seed}, "
+        f"{run.model.teacher}, {args.episodes} episodes from seed {result.first_seed}, "
         f"the student's {run.metric} {statistics.fmean(result.returns[run.metric]):.2f}"
     )
     print("\n".join(imitation_table(result)))

@@ -165,20 +165,19 @@ def write_steps(result: Imitation, path: str | Path) -> None:
     episode), ``hidden`` (0/1), then ``student_i`` and ``teacher_i`` per action dimension."""
     import csv
 
-    starts = np.flatnonzero(np.r_[True, result.episode[1:] != result.episode[:-1]])
-    step = np.arange(len(result.episode)) - np.repeat(
-        starts, np.diff(np.r_[starts, len(result.episode)])
-    )
     width = result.student.shape[1]
     header = ["episode", "seed", "step", "hidden"]
     header += [f"student_{i}" for i in range(width)] + [f"teacher_{i}" for i in range(width)]
     with open(path, "w", newline="") as handle:
         out = csv.writer(handle)
         out.writerow(header)
+        step, previous = 0, None
         for i in range(len(result.episode)):
             episode = int(result.episode[i])
+            step = step + 1 if episode == previous else 0
+            previous = episode
             out.writerow(
-                [episode, result.first_seed + episode, int(step[i]), int(result.hidden[i])]
+                [episode, result.first_seed + episode, step, int(result.hidden[i])]
                 + [f"{v:.7g}" for v in result.student[i]]
                 + [f"{v:.7g}" for v in result.teacher[i]]
             )
