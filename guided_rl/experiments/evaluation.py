@@ -25,21 +25,31 @@ EVAL_FIELDS = (
 
 
 def episode_results(
-    model, env: gym.Env, episodes: int, deterministic: bool, seed: int, gamma: float = 0.95
+    model,
+    env: gym.Env,
+    episodes: int,
+    deterministic: bool,
+    seed: int,
+    gamma: float = 0.95,
+    on_step: Callable[[int, np.ndarray, dict, np.ndarray], None] | None = None,
 ) -> dict[str, list[float]]:
     """Per-episode ``return``, ``discounted_return`` and ``length`` of ``model`` on ``env``
-    (episodes seeded ``seed``, ``seed + 1``, ...)."""
+    (episodes seeded ``seed``, ``seed + 1``, ...). ``on_step(episode, obs, info, action)``, if
+    given, sees every step before it is taken: the observation the action was chosen on and
+    the ``info`` that came with it (from ``reset`` or the step before)."""
     returns, discounted, lengths = [], [], []
     for i in range(episodes):
-        obs, _ = env.reset(seed=seed + i)
+        obs, info = env.reset(seed=seed + i)
         done, ret, disc, discount, length = False, 0.0, 0.0, 1.0, 0
         state, start = None, np.ones(1, bool)  # a recurrent policy's memory, reset per episode
         while not done:
             action, state = model.predict(
                 obs, state=state, episode_start=start, deterministic=deterministic
             )
+            if on_step is not None:
+                on_step(i, obs, info, action)
             start = np.zeros(1, bool)
-            obs, reward, terminated, truncated, _ = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
             ret += float(reward)
             disc += discount * float(reward)
             discount *= gamma

@@ -54,8 +54,8 @@ class Imitation:
     teacher: np.ndarray
     """The teacher's deterministic (clipped) actions on the same states, never executed."""
     returns: dict[str, list[float]]
-    """Each episode's ``return`` and ``discounted_return`` (the run's ``report_gamma``): the
-    student's alone."""
+    """Each episode's ``return``, ``discounted_return`` (the run's ``report_gamma``) and
+    ``length``: the student's alone."""
     discrete: bool
     first_seed: int
     episode: np.ndarray
@@ -106,7 +106,11 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
     its own evaluations unless ``seed`` is given) and label each step with its teacher's action
     (module docstring). ``run.model`` is pointed at its teacher's folder as
     :func:`teacher_folder` finds it (the training may have named it from another directory)."""
-    from guided_rl.experiments.evaluation import evaluation_seed, seed_policy_sampling
+    from guided_rl.experiments.evaluation import (
+        episode_results,
+        evaluation_seed,
+        seed_policy_sampling,
+    )
     from guided_rl.experiments.train import make_env
 
     check_episodes(episodes)
@@ -121,32 +125,23 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
     space = env.action_space
     discrete = isinstance(space, spaces.Discrete)
     hidden, student, teacher, episode_of = [], [], [], []
-    returns: dict[str, list[float]] = {"return": [], "discounted_return": []}
+
+    def label(episode: int, obs: np.ndarray, info: dict, action: np.ndarray) -> None:
+        episode_of.append(episode)
+        hidden.append(
+            not np.array_equal(newest_view(info["partial_obs"]), newest_view(info["full_obs"]))
+        )
+        labelled = model.teacher_actions(obs[None]).reshape(np.shape(action))
+        if not discrete:  # as executed: the env clips a continuous action to its bounds
+            action = np.clip(action, space.low, space.high)
+            labelled = np.clip(labelled, space.low, space.high)
+        student.append(np.atleast_1d(action))
+        teacher.append(np.atleast_1d(labelled))
+
     try:
-        for episode in range(episodes):
-            obs, info = env.reset(seed=first + episode)
-            done, total, discounted, discount = False, 0.0, 0.0, 1.0
-            while not done:
-                episode_of.append(episode)
-                hidden.append(
-                    not np.array_equal(
-                        newest_view(info["partial_obs"]), newest_view(info["full_obs"])
-                    )
-                )
-                action, _ = model.predict(obs, deterministic=True)
-                labelled = model.teacher_actions(obs[None]).reshape(np.shape(action))
-                if not discrete:
-                    action = np.clip(action, space.low, space.high)
-                    labelled = np.clip(labelled, space.low, space.high)
-                student.append(np.atleast_1d(action))
-                teacher.append(np.atleast_1d(labelled))
-                obs, reward, terminated, truncated, info = env.step(action)
-                total += float(reward)
-                discounted += discount * float(reward)
-                discount *= run.config.report_gamma
-                done = terminated or truncated
-            returns["return"].append(total)
-            returns["discounted_return"].append(discounted)
+        returns = episode_results(
+            model, env, episodes, True, first, run.config.report_gamma, on_step=label
+        )
     finally:
         env.close()
     return Imitation(
