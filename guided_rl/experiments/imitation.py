@@ -132,7 +132,7 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
             not np.array_equal(newest_view(info["partial_obs"]), newest_view(info["full_obs"]))
         )
         labelled = model.teacher_actions(obs[None]).reshape(np.shape(action))
-        if not discrete:  # as executed: the env clips a continuous action to its bounds
+        if not discrete:  # as executed (SB3's predict clips to the bounds; the teacher's may not)
             action = np.clip(action, space.low, space.high)
             labelled = np.clip(labelled, space.low, space.high)
         student.append(np.atleast_1d(action))
