@@ -74,6 +74,32 @@ def test_load_gives_the_model_and_its_test_env(finished_run):
         run.make_env("sideways")
 
 
+def test_episode_results_shows_each_step_to_its_hook_before_taking_it(finished_run):
+    from guided_rl.experiments.evaluation import episode_results
+
+    run = guided_rl.load(finished_run)
+    env = run.make_env()
+    seen = []
+
+    def record(episode, obs, info, action):
+        expected, _ = run.model.predict(obs, deterministic=True)
+        seen.append((episode, int(action), int(expected), isinstance(info, dict), obs.copy()))
+
+    results = episode_results(run.model, env, 3, True, seed=5, on_step=record)
+    plain = episode_results(run.model, run.make_env(), 3, True, seed=5)
+    assert results == plain, "the hook changes nothing the episodes return"
+    assert len(seen) == sum(results["length"])
+    assert [e for e, *_ in seen] == [e for e, n in enumerate(results["length"]) for _ in range(n)]
+    assert all(action == expected and has_info for _, action, expected, has_info, _ in seen), (
+        "the hook gets the observation the action was chosen on, and its info"
+    )
+    firsts = [
+        obs for i, (episode, *_, obs) in enumerate(seen) if i == 0 or seen[i - 1][0] != episode
+    ]
+    for episode, obs in enumerate(firsts):
+        np.testing.assert_array_equal(obs, run.make_env().reset(seed=5 + episode)[0])
+
+
 def test_a_run_still_training_loads_from_its_last_checkpoint(tmp_path):
     out = tmp_path / "running"
     argv = [
