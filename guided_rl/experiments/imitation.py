@@ -124,16 +124,14 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
     newest_view = env.get_wrapper_attr("newest_view")
     space = env.action_space
     discrete = isinstance(space, spaces.Discrete)
-    hidden, student, teacher, episode_of = [], [], [], []
+    hidden, student, teacher = [], [], []
 
     def label(episode: int, obs: np.ndarray, info: dict, action: np.ndarray) -> None:
-        episode_of.append(episode)
         hidden.append(
             not np.array_equal(newest_view(info["partial_obs"]), newest_view(info["full_obs"]))
         )
         labelled = model.teacher_actions(obs[None]).reshape(np.shape(action))
-        if not discrete:  # as executed (SB3's predict clips to the bounds; the teacher's may not)
-            action = np.clip(action, space.low, space.high)
+        if not discrete:  # as the student's: SB3's predict clips its action to the bounds
             labelled = np.clip(labelled, space.low, space.high)
         student.append(np.atleast_1d(action))
         teacher.append(np.atleast_1d(labelled))
@@ -151,7 +149,7 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
         returns,
         discrete,
         first,
-        np.asarray(episode_of),
+        np.repeat(np.arange(episodes), returns["length"]),
     )
 
 
