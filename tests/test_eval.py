@@ -93,11 +93,10 @@ def test_episode_results_shows_each_step_to_its_hook_before_taking_it(finished_r
     assert all(action == expected and has_info for _, action, expected, has_info, _ in seen), (
         "the hook gets the observation the action was chosen on, and its info"
     )
-    firsts = [
-        obs for i, (episode, *_, obs) in enumerate(seen) if i == 0 or seen[i - 1][0] != episode
-    ]
-    for episode, obs in enumerate(firsts):
-        np.testing.assert_array_equal(obs, run.make_env().reset(seed=5 + episode)[0])
+    fresh = run.make_env()
+    starts = np.cumsum([0, *results["length"][:-1]])  # each episode's first step
+    for episode, start in enumerate(starts):
+        np.testing.assert_array_equal(seen[start][-1], fresh.reset(seed=5 + episode)[0])
 
 
 def test_a_run_still_training_loads_from_its_last_checkpoint(tmp_path):

@@ -122,17 +122,15 @@ def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Im
     # the training rendering: the student's partial history and the full history beside it
     env = make_env(run.config, "partial", training=True)
     newest_view = env.get_wrapper_attr("newest_view")
-    space = env.action_space
-    discrete = isinstance(space, spaces.Discrete)
+    discrete = isinstance(env.action_space, spaces.Discrete)
     hidden, student, teacher = [], [], []
 
     def label(episode: int, obs: np.ndarray, info: dict, action: np.ndarray) -> None:
         hidden.append(
             not np.array_equal(newest_view(info["partial_obs"]), newest_view(info["full_obs"]))
         )
+        # both come from SB3's predict, which clips a continuous action to the bounds
         labelled = model.teacher_actions(obs[None]).reshape(np.shape(action))
-        if not discrete:  # as the student's: SB3's predict clips its action to the bounds
-            labelled = np.clip(labelled, space.low, space.high)
         student.append(np.atleast_1d(action))
         teacher.append(np.atleast_1d(labelled))
 
