@@ -17,14 +17,11 @@ import warnings
 
 import gymnasium as gym
 import torch as th
-from sb3_contrib import TRPO
 from stable_baselines3.common.env_util import make_vec_env
-from torch import nn
 
 import guided_rl  # noqa: F401  (registers the tasks)
 from guided_rl import COPOS
-
-NET = dict(net_arch=dict(pi=[32, 32], vf=[32, 32]), activation_fn=nn.Tanh)
+from guided_rl.experiments.algorithms import table_a4_trpo
 
 
 def make_env(seed: int, env_id: str | None = None):
@@ -51,22 +48,7 @@ def time_algo(
         # 2x32 tanh by default
         model = COPOS("MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode)
     else:
-        model = TRPO(
-            "MlpPolicy",
-            env,
-            n_steps=n_steps,
-            seed=seed,
-            target_kl=0.01,
-            cg_max_steps=10,
-            cg_damping=0.1,
-            gae_lambda=0.98,
-            n_critic_updates=5,
-            batch_size=64,
-            learning_rate=1e-3,
-            line_search_shrinking_factor=0.5,
-            line_search_max_iter=10,
-            policy_kwargs=NET,
-        )
+        model = table_a4_trpo(env, n_steps, seed)
     start = time.perf_counter()
     model.learn(iterations * n_steps)
     elapsed = time.perf_counter() - start

@@ -17,11 +17,10 @@ import time
 
 import numpy as np
 import torch as th
-from sb3_contrib import TRPO
 from stable_baselines3.common.env_util import make_vec_env
-from torch import nn
 
 from guided_rl import COPOS
+from guided_rl.experiments.algorithms import table_a4_trpo
 
 
 def make_model(algo: str, env, n_steps: int, seed: int, mode: str, entropy_bound="thesis"):
@@ -29,22 +28,7 @@ def make_model(algo: str, env, n_steps: int, seed: int, mode: str, entropy_bound
         return COPOS(
             "MlpPolicy", env, n_steps=n_steps, seed=seed, mode=mode, entropy_bound=entropy_bound
         )
-    return TRPO(
-        "MlpPolicy",
-        env,
-        n_steps=n_steps,
-        seed=seed,
-        target_kl=0.01,
-        cg_max_steps=10,
-        cg_damping=0.1,
-        gae_lambda=0.98,
-        n_critic_updates=5,
-        batch_size=64,
-        learning_rate=1e-3,
-        line_search_shrinking_factor=0.5,
-        line_search_max_iter=10,
-        policy_kwargs=dict(net_arch=dict(pi=[32, 32], vf=[32, 32]), activation_fn=nn.Tanh),
-    )
+    return table_a4_trpo(env, n_steps, seed)
 
 
 def run(

@@ -19,7 +19,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
 from guided_rl.algos.baselines import BaselinesPPO, BaselinesTRPO, RunningObsFilter, ppo2_value_loss
-from guided_rl.experiments.algorithms import algorithm_kwargs
+from guided_rl.experiments.algorithms import algorithm_kwargs, table_a4_trpo
 from guided_rl.experiments.logging import RunLogger
 from guided_rl.experiments.tasks import task_defaults
 
@@ -123,6 +123,22 @@ def test_algorithm_styles_pick_the_class():
         algorithm_kwargs("trpo", task, False, {"baseline_style": "sb4"})
     with pytest.raises(ValueError, match="copos: baseline_style applies only to"):
         algorithm_kwargs("copos", task, False, {"baseline_style": "sb3"})
+
+
+def test_the_benchmarks_trpo_is_sb3_contribs_with_table_a4():
+    # benchmarks/bench_copos.py and calibrate_copos.py time and score COPOS against this
+    # model; the values are table A.4's (docs/copos_reference.md §8.5), written out here.
+    model = table_a4_trpo(Monitor(LinearReward()), n_steps=1000, seed=3)
+    assert type(model) is TRPO
+    expected = dict(
+        n_steps=1000, target_kl=0.01, cg_max_steps=10, cg_damping=0.1, gamma=0.99,
+        gae_lambda=0.98, n_critic_updates=5, batch_size=64, learning_rate=1e-3,
+        line_search_shrinking_factor=0.5, line_search_max_iter=10, seed=3,
+    )  # fmt: skip
+    assert {key: getattr(model, key) for key in expected} == expected
+    layers = [m for m in model.policy.mlp_extractor.policy_net if isinstance(m, th.nn.Linear)]
+    assert [layer.out_features for layer in layers] == [32, 32]
+    assert isinstance(model.policy.mlp_extractor.policy_net[1], th.nn.Tanh)
 
 
 def test_ppo_scales_rewards_and_logs_them_unscaled():

@@ -343,3 +343,13 @@ def algorithm_kwargs(algo: str, task: TaskDefaults, discrete: bool, overrides: d
     kwargs.update(overrides)
     check_hyperparameters(algo, kwargs)
     return cls, kwargs
+
+
+def table_a4_trpo(env, n_steps: int, seed: int):
+    """sb3-contrib's own TRPO with the thesis's table A.4 keywords (``grl train --algo trpo
+    --set baseline_style=sb3``) and ``n_steps`` steps an iteration: the baseline that the
+    COPOS benchmarks and calibration compare against."""
+    # A task's defaults set only the batch of TRPO's keywords.
+    task = TaskDefaults(on_policy_batch=n_steps)
+    cls, kwargs = algorithm_kwargs("trpo", task, False, {BASELINE_STYLE: "sb3"})
+    return cls("MlpPolicy", env, seed=seed, **kwargs)
