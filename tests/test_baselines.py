@@ -18,7 +18,14 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 
-from guided_rl.algos.baselines import BaselinesPPO, BaselinesTRPO, RunningObsFilter, ppo2_value_loss
+from guided_rl.algos.baselines import (
+    BaselinesPPO,
+    BaselinesRecurrentPPO,
+    BaselinesTRPO,
+    RunningObsFilter,
+    ppo2_value_loss,
+)
+from guided_rl.algos.fast_recurrent import FastRecurrentPPO
 from guided_rl.experiments.algorithms import algorithm_kwargs, table_a4_trpo
 from guided_rl.experiments.logging import RunLogger
 from guided_rl.experiments.tasks import task_defaults
@@ -119,6 +126,9 @@ def test_algorithm_styles_pick_the_class():
     assert algorithm_kwargs("ppo", task, False, {})[0] is BaselinesPPO
     assert algorithm_kwargs("trpo", task, False, {"baseline_style": "sb3"})[0] is TRPO
     assert algorithm_kwargs("ppo", task, False, {"baseline_style": "sb3"})[0] is PPO
+    assert algorithm_kwargs("recurrentppo", task, False, {})[0] is BaselinesRecurrentPPO
+    fast = algorithm_kwargs("recurrentppo", task, False, {"baseline_style": "fast"})[0]
+    assert fast is FastRecurrentPPO
     with pytest.raises(ValueError, match="unknown baseline_style 'sb4'"):
         algorithm_kwargs("trpo", task, False, {"baseline_style": "sb4"})
     with pytest.raises(ValueError, match="copos: baseline_style applies only to"):
@@ -151,6 +161,27 @@ def test_ppo_scales_rewards_and_logs_them_unscaled():
     assert stored.mean() < 5.0  # raw rewards are ~ −1000 per step
     assert model.return_rms.count > 512  # updated every step
     assert float(model.policy.features_extractor.obs_count) == pytest.approx(1e-4 + 512)
+
+
+def test_recurrent_ppo_filters_observations_and_scales_rewards_as_ppo_does():
+    model = BaselinesRecurrentPPO(
+        "MlpLstmPolicy", LinearReward(reward_scale=1000.0), n_steps=256, batch_size=64,
+        n_epochs=1, seed=0,
+    )  # fmt: skip
+    model.learn(512)
+    stored = np.abs(model.rollout_buffer.rewards)
+    assert stored.max() <= 10.0 and stored.mean() < 5.0  # raw rewards are ~ −1000 per step
+    assert model.return_rms.count > 512
+    extractor = model.policy.features_extractor
+    assert isinstance(extractor, RunningObsFilter) and extractor.clip == 10.0
+    assert float(extractor.obs_count) == pytest.approx(1e-4 + 512)  # after each iteration
+    np.testing.assert_allclose(extractor.mean.numpy(), 50.0, atol=2.0)  # observations ~ 50 ± 10
+    # what the LSTM reads is the filtered observation
+    obs = th.full((1, 4), 50.0)
+    expected = ((obs.double() - extractor.mean) / extractor.std).float()
+    th.testing.assert_close(extractor(obs), expected)
+    raw = FastRecurrentPPO("MlpLstmPolicy", LinearReward(reward_scale=1000.0), n_steps=256, seed=0)
+    assert not isinstance(raw.policy.features_extractor, RunningObsFilter)
 
 
 def test_ppo_learning_rate_schedule_linear_falls_to_zero_over_the_budget():

@@ -266,7 +266,7 @@ def test_recurrentppo_learns_its_memory_on_one_frame_and_carries_it_through_test
     assert main(argv) == 0
     meta = json.loads((out / "config.json").read_text())["_meta"]
     assert meta["history"]["length"] == 1
-    assert meta["algorithm_class"].endswith(":FastRecurrentPPO")
+    assert meta["algorithm_class"].endswith(":BaselinesRecurrentPPO")
     run = guided_rl.load(out)
     env = run.make_env()
     # The evaluation's episode, played by hand with the LSTM state carried from step to step.
@@ -290,17 +290,31 @@ def test_recurrentppo_learns_its_memory_on_one_frame_and_carries_it_through_test
     assert all(s is not None and not start for s, start in given[1:]), "memory dropped"
 
 
+@pytest.mark.parametrize("style", ["baselines", "fast"])
 @pytest.mark.parametrize("regime", ASYMMETRIC)
-def test_recurrent_asymmetric_critic_remembers_the_privileged_part_the_actor_never_reads(regime):
+def test_recurrent_asymmetric_critic_remembers_the_privileged_part_the_actor_never_reads(
+    regime, style
+):
+    from guided_rl.algos.asymmetric import FilteredTake, TakeExtractor
+    from guided_rl.algos.baselines import update_obs_filters
+
     cfg = TrainConfig(
         task=ROCK, algo="recurrentppo", regime=regime, steps=256, n_envs=2,
-        algo_kwargs={"n_steps": 64, "batch_size": 32, "n_epochs": 1},
+        algo_kwargs={"n_steps": 64, "batch_size": 32, "n_epochs": 1, "baseline_style": style},
     )  # fmt: skip
     venv, model, *_ = build(cfg)
     policy = model.policy
     actor_size = venv.get_attr("actor_size")[0]
     rng = np.random.default_rng(0)
     first = venv.reset()[:1]
+    extractors = (policy.features_extractor, policy.vf_features_extractor)
+    if style == "baselines":  # behind ppo2's VecNormalize: filtered, then each part taken
+        assert all(type(e) is FilteredTake for e in extractors)
+        seen = rng.normal(3.0, 2.0, size=(50, first.shape[1])).astype(np.float32)
+        update_obs_filters(policy, th.as_tensor(seen))  # statistics far from (0, 1)
+        assert not th.allclose(policy.features_extractor.mean, th.zeros(1, dtype=th.float64))
+    else:
+        assert all(type(e) is TakeExtractor for e in extractors)
     later = first.copy()
     later[:, :actor_size] = rng.normal(size=(1, actor_size))  # the same privileged part after
 

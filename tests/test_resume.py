@@ -235,6 +235,20 @@ def test_a_checkpoint_of_other_code_names_the_commit_that_wrote_it(tmp_path, cap
     assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
 
 
+def test_a_run_resumes_only_with_the_class_that_started_it(tmp_path, capsys):
+    # e.g. a run begun before an algorithm's default baseline_style changed
+    out = _interrupted_run(tmp_path)
+    config = json.loads((out / "config.json").read_text())
+    config["_meta"]["algorithm_class"] = "guided_rl.algos.older:OlderCOPOS"
+    (out / "config.json").write_text(json.dumps(config))
+    episodes = (out / "episodes.csv").read_bytes()
+    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "was started with guided_rl.algos.older:OlderCOPOS" in err
+    assert "trains its config with guided_rl.algos.baselines:BaselinesTRPO" in err
+    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
+
+
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):
     out = _interrupted_run(tmp_path)
     data = bytearray((out / CHECKPOINT_NAME).read_bytes())

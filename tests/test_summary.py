@@ -44,6 +44,20 @@ def test_preset_runs_are_recognised_and_deviations_named(tmp_path):
     assert "steps=1000" in preset_mismatch(data)
 
 
+def test_a_run_of_another_default_class_is_no_preset_run():
+    # RecurrentPPO's default baseline_style became "baselines" (ppo2's VecNormalize): a run
+    # made with the same settings before then trained "fast", another algorithm
+    config = get_preset("methods").runs(
+        seeds=1, tasks=[RS], algos=["recurrentppo"], regimes=["partial"]
+    )[0]
+    data = config.to_dict() | {"_meta": {"baseline_style": "baselines"}}
+    assert preset_mismatch(data) is None
+    data["_meta"] = {"baseline_style": "fast"}
+    assert preset_mismatch(data) == "baseline_style='fast' (preset 'baselines')"
+    data["_meta"] = {}  # a run that recorded no style: its settings decide
+    assert preset_mismatch(data) is None
+
+
 def test_report_writes_and_merges_the_summary(tmp_path):
     runs = tmp_path / "runs"
     for seed, value in enumerate([8.0, 10.0, 12.0]):

@@ -18,6 +18,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, MlpExtr
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
+from guided_rl.algos.baselines import RunningObsFilter
 from guided_rl.algos.fast_recurrent import FastRecurrentPolicy
 from guided_rl.algos.fast_sac import FastSACPolicy
 
@@ -58,6 +59,20 @@ class TakeExtractor(BaseFeaturesExtractor):
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         return self.take(observations.flatten(1))
+
+
+class FilteredTake(RunningObsFilter):
+    """The running observation filter over the whole observation, then ``[start:stop]``: a
+    recurrent policy's actor or critic part behind ppo2's ``VecNormalize``
+    (:class:`~guided_rl.algos.baselines.BaselinesRecurrentPPO`)."""
+
+    def __init__(self, observation_space: spaces.Box, start: int, stop: int, **filter_kwargs):
+        super().__init__(observation_space, **filter_kwargs)
+        self._features_dim = int(stop) - int(start)
+        self.take = Take(start, stop)
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return self.take(super().forward(observations))
 
 
 class AsymmetricActorCriticPolicy(ActorCriticPolicy):
@@ -186,8 +201,11 @@ class AsymmetricRecurrentPolicy(FastRecurrentPolicy):
             self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
 
-    def make_features_extractor(self) -> TakeExtractor:
-        return TakeExtractor(self.observation_space, *self._parts.pop(0))
+    def make_features_extractor(self) -> TakeExtractor | FilteredTake:
+        part = self._parts.pop(0)
+        if issubclass(self.features_extractor_class, RunningObsFilter):  # the baselines style
+            return FilteredTake(self.observation_space, *part, **self.features_extractor_kwargs)
+        return TakeExtractor(self.observation_space, *part)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

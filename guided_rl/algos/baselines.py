@@ -11,6 +11,8 @@ sb3-contrib's TRPO and SB3's PPO (docs/baselines.md says what each differs from 
 - :class:`BaselinesPPO`: ``ppo2`` behind ``VecNormalize``: observations normalised (clip ±10),
   rewards divided by the running std of the discounted return (clip ±10), and ppo2's value loss
   (:func:`ppo2_value_loss`: clipped around the old prediction, the larger error, halved).
+- :class:`BaselinesRecurrentPPO`: RecurrentPPO (``FastRecurrentPPO``) behind the same
+  ``VecNormalize`` as :class:`BaselinesPPO`: the thesis's PPO set-up with an LSTM's memory.
 """
 
 from __future__ import annotations
@@ -31,9 +33,16 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from torch.nn import functional as F
 
 from guided_rl.algos.copos.search import conjugate_gradient
+from guided_rl.algos.fast_recurrent import FastRecurrentPPO
 from guided_rl.algos.stats_cache import cached_by_version
 
-__all__ = ["BaselinesPPO", "BaselinesTRPO", "RunningObsFilter", "ppo2_value_loss"]
+__all__ = [
+    "BaselinesPPO",
+    "BaselinesRecurrentPPO",
+    "BaselinesTRPO",
+    "RunningObsFilter",
+    "ppo2_value_loss",
+]
 
 
 class RunningObsFilter(BaseFeaturesExtractor):
@@ -277,7 +286,7 @@ class _ScaledRewards(VecEnvWrapper):
     """VecNormalize's reward half over ``venv``, with its statistics held by the algorithm
     (so they are saved with the model): ``r / sqrt(var(discounted return) + ε)``, clipped."""
 
-    def __init__(self, venv: VecEnv, owner: BaselinesPPO):
+    def __init__(self, venv: VecEnv, owner: Ppo2Normalisation):
         super().__init__(venv)
         self.owner = owner
         self._original_rewards = np.zeros(venv.num_envs)
@@ -301,6 +310,45 @@ class _ScaledRewards(VecEnvWrapper):
         return obs, scaled.astype(np.float32), dones, infos
 
 
+class Ppo2Normalisation:
+    """``VecNormalize`` as ppo2 ran behind it, inside an on-policy algorithm: a running
+    observation filter in the policy (clip ``obs_clip``; updated by
+    :meth:`_update_obs_filter` after each iteration's epochs, so a batch is collected and
+    trained on with the same statistics) and rewards divided by the running std of the
+    discounted return (clip ``reward_clip``) while the env keeps the originals for the logs.
+    ``None`` disables either half."""
+
+    def _setup_normalisation(
+        self, obs_clip: float | None, reward_clip: float | None, kwargs: dict[str, Any]
+    ) -> None:
+        """Before the algorithm's ``__init__``: add the filter to ``kwargs``' policy keywords."""
+        if obs_clip is not None:
+            kwargs["policy_kwargs"] = with_obs_filter(
+                kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-8, count0=1e-4
+            )
+        self.obs_clip = obs_clip
+        self.reward_clip = reward_clip
+        self.return_rms = RunningMeanStd(shape=())
+        self.discounted_returns: np.ndarray | None = None
+
+    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps) -> bool:
+        if self.reward_clip is None:
+            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
+        if self.discounted_returns is None or len(self.discounted_returns) != env.num_envs:
+            self.discounted_returns = np.zeros(env.num_envs)
+        return super().collect_rollouts(
+            _ScaledRewards(env, self), callback, rollout_buffer, n_rollout_steps
+        )
+
+    def _update_obs_filter(self) -> None:
+        """Add the rollout's observations to the policy's filter statistics."""
+        buffer = self.rollout_buffer
+        update_obs_filters(
+            self.policy,
+            th.as_tensor(buffer.observations).reshape(buffer.buffer_size * buffer.n_envs, -1),
+        )
+
+
 def ppo2_value_loss(
     values: th.Tensor, old_values: th.Tensor, returns: th.Tensor, clip_range: float
 ) -> th.Tensor:
@@ -311,7 +359,7 @@ def ppo2_value_loss(
     return 0.5 * th.max((values - returns) ** 2, (clipped - returns) ** 2).mean()
 
 
-class BaselinesPPO(PPO):
+class BaselinesPPO(Ppo2Normalisation, PPO):
     """PPO as baselines' ``ppo2`` ran it behind ``VecNormalize``: observations normalised with a
     running filter in the policy (clip ±10; updated after each iteration's epochs, so the batch is
     collected and trained on with the same statistics), rewards divided by the running std of
@@ -350,24 +398,8 @@ class BaselinesPPO(PPO):
             # SB3 calls it with progress_remaining, 1 at the start and 0 at the budget's end.
             kwargs["learning_rate"] = LinearSchedule(kwargs.get("learning_rate", 3e-4), 0.0, 1.0)
         self.learning_rate_schedule = learning_rate_schedule
-        if obs_clip is not None:
-            kwargs["policy_kwargs"] = with_obs_filter(
-                kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-8, count0=1e-4
-            )
-        self.obs_clip = obs_clip
-        self.reward_clip = reward_clip
-        self.return_rms = RunningMeanStd(shape=())
-        self.discounted_returns: np.ndarray | None = None
+        self._setup_normalisation(obs_clip, reward_clip, kwargs)
         super().__init__(policy, env, **kwargs)
-
-    def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps) -> bool:
-        if self.reward_clip is None:
-            return super().collect_rollouts(env, callback, rollout_buffer, n_rollout_steps)
-        if self.discounted_returns is None or len(self.discounted_returns) != env.num_envs:
-            self.discounted_returns = np.zeros(env.num_envs)
-        return super().collect_rollouts(
-            _ScaledRewards(env, self), callback, rollout_buffer, n_rollout_steps
-        )
 
     def _minibatch_loss(
         self, batch: Any, clip: float, clip_vf: float
@@ -420,15 +452,39 @@ class BaselinesPPO(PPO):
             self._n_updates += 1
             if stop:
                 break
-        update_obs_filters(
-            policy,
-            th.as_tensor(self.rollout_buffer.observations).reshape(
-                self.rollout_buffer.buffer_size * self.rollout_buffer.n_envs, -1
-            ),
-        )
+        self._update_obs_filter()
         rec = self.logger.record
         for key, values in logged.items():
             rec(f"train/{key}", float(np.mean(values)))
         _record_fit_and_std(self)
         rec("train/clip_range", clip)
         rec("train/n_updates", self._n_updates, exclude="tensorboard")
+
+
+class BaselinesRecurrentPPO(Ppo2Normalisation, FastRecurrentPPO):
+    """RecurrentPPO (:class:`~guided_rl.algos.fast_recurrent.FastRecurrentPPO`) behind ppo2's
+    ``VecNormalize``, as :class:`BaselinesPPO`: observations through a running filter in the
+    policy (clip ±10, before the LSTM; updated after each iteration's epochs) and rewards
+    divided by the running std of the discounted return (clip ±10); episode returns are logged
+    unscaled. The thesis's PPO (table A.2) ran behind ``VecNormalize``, so a comparison of its
+    window of frames with an LSTM's memory needs the same normalisation (docs/baselines.md).
+    The loss is sb3-contrib's.
+
+    :param obs_clip: clip of the filtered observations (10); ``None`` disables the filter
+    :param reward_clip: clip of the scaled rewards (10); ``None`` disables reward scaling
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        obs_clip: float | None = 10.0,
+        reward_clip: float | None = 10.0,
+        **kwargs: Any,
+    ):
+        self._setup_normalisation(obs_clip, reward_clip, kwargs)
+        super().__init__(policy, env, **kwargs)
+
+    def train(self) -> None:
+        super().train()
+        self._update_obs_filter()

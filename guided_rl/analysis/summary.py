@@ -65,6 +65,9 @@ def preset_mismatch(config: dict) -> str | None:
     from guided_rl.experiments.config import TrainConfig
     from guided_rl.experiments.presets import PRESETS
 
+    style = _style_mismatch(config)
+    if style:
+        return style
     config = {k: v for k, v in config.items() if k != "_meta"}
     run = TrainConfig.from_dict(config)
     closest: list[str] | None = None
@@ -91,6 +94,22 @@ def preset_mismatch(config: dict) -> str | None:
     return (
         "no preset has this task, algorithm and regime" if closest is None else ", ".join(closest)
     )
+
+
+def _style_mismatch(config: dict) -> str | None:
+    """What differs when the class a run trained with (``_meta.baseline_style``, recorded by
+    ``grl train``) is not the one its settings give now: a default style that changed since
+    the run (RecurrentPPO's became ``baselines`` in session 24) makes another algorithm of the
+    same settings. ``None`` for a run that recorded no style (a config of its own, an older run)."""
+    from guided_rl.experiments.algorithms import ALGORITHMS, baseline_style
+
+    meta = config.get("_meta") or {}
+    if "baseline_style" not in meta or config.get("algo") not in ALGORITHMS:
+        return None
+    now = baseline_style(config["algo"], config.get("algo_kwargs") or {})
+    if meta["baseline_style"] == now:
+        return None
+    return f"baseline_style={meta['baseline_style']!r} (preset {now!r})"
 
 
 def parse_variants(items: list[str] | str) -> dict[str, str]:

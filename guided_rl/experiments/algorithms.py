@@ -147,14 +147,16 @@ ALGORITHMS: dict[str, AlgorithmSpec] = {
         _sac,
         {"fast": "guided_rl.algos.fast_sac:FastSAC", "sb3": "stable_baselines3:SAC"},
     ),
-    # baseline_style "fast" (default): the LSTMs run over whole sequences in training, forward
-    # passes bit-identical, gradients up to rounding (guided_rl/algos/fast_recurrent.py);
-    # "sb3": sb3-contrib's own class.
+    # baseline_style "baselines" (default): "fast" behind ppo2's VecNormalize, as the thesis's
+    # PPO ran; "fast": the LSTMs run over whole sequences in training, forward passes
+    # bit-identical, gradients up to rounding (guided_rl/algos/fast_recurrent.py), raw
+    # observations and rewards; "sb3": sb3-contrib's own class.
     "recurrentppo": AlgorithmSpec(
         "sb3_contrib:RecurrentPPO",
         True,
         _recurrent_ppo,
         {
+            "baselines": "guided_rl.algos.baselines:BaselinesRecurrentPPO",
             "fast": "guided_rl.algos.fast_recurrent:FastRecurrentPPO",
             "sb3": "sb3_contrib:RecurrentPPO",
         },

@@ -538,6 +538,8 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
     set_random_seed(config.seed)
 
     venv, model, guidance, p_full, kwargs = build(student)
+    if checkpoint is not None:
+        _check_same_algorithm_class(model, out)
     batch = getattr(model, "n_steps", 0) * config.n_envs
     if ALGORITHMS[config.algo].on_policy and config.steps % batch and checkpoint is None:
         iterations = config.total_iterations(model.n_steps)
@@ -632,6 +634,22 @@ def _train_locked(config: TrainConfig, out: Path, argv: list[str] | None) -> dic
     tmp.replace(out / "summary.json")
     (out / CHECKPOINT_NAME).unlink(missing_ok=True)
     return summary
+
+
+def _check_same_algorithm_class(model, out: Path) -> None:
+    """A run resumes with the class that started it: a default that changed since (e.g. an
+    algorithm's ``baseline_style``) would otherwise continue it as another algorithm."""
+    try:
+        meta = json.loads((out / "config.json").read_text()).get("_meta") or {}
+    except (OSError, ValueError):
+        return
+    started = meta.get("algorithm_class")
+    here = f"{type(model).__module__}:{type(model).__qualname__}"
+    if started and started != here:
+        raise ValueError(
+            f"{out} was started with {started} and this code trains its config with {here}; "
+            f"it was not resumed{_started_by_other_code(out)}"
+        )
 
 
 def _started_by_other_code(out: Path) -> str:
