@@ -62,17 +62,23 @@ class TakeExtractor(BaseFeaturesExtractor):
 
 
 class FilteredTake(RunningObsFilter):
-    """The running observation filter over the whole observation, then ``[start:stop]``: a
+    """``[start:stop]`` of the observation through a running filter of that part alone: a
     recurrent policy's actor or critic part behind ppo2's ``VecNormalize``
-    (:class:`~guided_rl.algos.baselines.BaselinesRecurrentPPO`)."""
+    (:class:`~guided_rl.algos.baselines.BaselinesRecurrentPPO`). The filter is per dimension,
+    so the part is normalised as a filter of the whole observation would, at the part's cost."""
 
     def __init__(self, observation_space: spaces.Box, start: int, stop: int, **filter_kwargs):
-        super().__init__(observation_space, **filter_kwargs)
-        self._features_dim = int(stop) - int(start)
+        start, stop = int(start), int(stop)
+        low, high = observation_space.low.ravel(), observation_space.high.ravel()
+        part = spaces.Box(low[start:stop], high[start:stop], dtype=observation_space.dtype)
+        super().__init__(part, **filter_kwargs)
         self.take = Take(start, stop)
 
+    def update(self, x: th.Tensor) -> None:
+        super().update(self.take(x.reshape(x.shape[0], -1)))
+
     def forward(self, observations: th.Tensor) -> th.Tensor:
-        return self.take(super().forward(observations))
+        return super().forward(self.take(observations.flatten(1)))
 
 
 class AsymmetricActorCriticPolicy(ActorCriticPolicy):

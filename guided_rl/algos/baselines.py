@@ -316,12 +316,20 @@ class Ppo2Normalisation:
     :meth:`_update_obs_filter` after each iteration's epochs, so a batch is collected and
     trained on with the same statistics) and rewards divided by the running std of the
     discounted return (clip ``reward_clip``) while the env keeps the originals for the logs.
-    ``None`` disables either half."""
+    ``None`` disables either half.
 
-    def _setup_normalisation(
-        self, obs_clip: float | None, reward_clip: float | None, kwargs: dict[str, Any]
-    ) -> None:
-        """Before the algorithm's ``__init__``: add the filter to ``kwargs``' policy keywords."""
+    :param obs_clip: clip of the filtered observations (10); ``None`` disables the filter
+    :param reward_clip: clip of the scaled rewards (10); ``None`` disables reward scaling
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        env: Any,
+        obs_clip: float | None = 10.0,
+        reward_clip: float | None = 10.0,
+        **kwargs: Any,
+    ):
         if obs_clip is not None:
             kwargs["policy_kwargs"] = with_obs_filter(
                 kwargs.get("policy_kwargs"), clip=obs_clip, var_floor=1e-8, count0=1e-4
@@ -330,6 +338,7 @@ class Ppo2Normalisation:
         self.reward_clip = reward_clip
         self.return_rms = RunningMeanStd(shape=())
         self.discounted_returns: np.ndarray | None = None
+        super().__init__(policy, env, **kwargs)
 
     def collect_rollouts(self, env, callback, rollout_buffer, n_rollout_steps) -> bool:
         if self.reward_clip is None:
@@ -381,13 +390,7 @@ class BaselinesPPO(Ppo2Normalisation, PPO):
     LR_SCHEDULES = ("constant", "linear")
 
     def __init__(
-        self,
-        policy: Any,
-        env: Any,
-        obs_clip: float | None = 10.0,
-        reward_clip: float | None = 10.0,
-        learning_rate_schedule: str = "constant",
-        **kwargs: Any,
+        self, policy: Any, env: Any, learning_rate_schedule: str = "constant", **kwargs: Any
     ):
         if learning_rate_schedule not in self.LR_SCHEDULES:
             raise ValueError(
@@ -398,8 +401,7 @@ class BaselinesPPO(Ppo2Normalisation, PPO):
             # SB3 calls it with progress_remaining, 1 at the start and 0 at the budget's end.
             kwargs["learning_rate"] = LinearSchedule(kwargs.get("learning_rate", 3e-4), 0.0, 1.0)
         self.learning_rate_schedule = learning_rate_schedule
-        self._setup_normalisation(obs_clip, reward_clip, kwargs)
-        super().__init__(policy, env, **kwargs)
+        super().__init__(policy, env, **kwargs)  # Ppo2Normalisation takes obs_clip, reward_clip
 
     def _minibatch_loss(
         self, batch: Any, clip: float, clip_vf: float
@@ -468,22 +470,8 @@ class BaselinesRecurrentPPO(Ppo2Normalisation, FastRecurrentPPO):
     divided by the running std of the discounted return (clip ±10); episode returns are logged
     unscaled. The thesis's PPO (table A.2) ran behind ``VecNormalize``, so a comparison of its
     window of frames with an LSTM's memory needs the same normalisation (docs/baselines.md).
-    The loss is sb3-contrib's.
-
-    :param obs_clip: clip of the filtered observations (10); ``None`` disables the filter
-    :param reward_clip: clip of the scaled rewards (10); ``None`` disables reward scaling
+    The loss is sb3-contrib's. ``obs_clip`` and ``reward_clip``: :class:`Ppo2Normalisation`.
     """
-
-    def __init__(
-        self,
-        policy: Any,
-        env: Any,
-        obs_clip: float | None = 10.0,
-        reward_clip: float | None = 10.0,
-        **kwargs: Any,
-    ):
-        self._setup_normalisation(obs_clip, reward_clip, kwargs)
-        super().__init__(policy, env, **kwargs)
 
     def train(self) -> None:
         super().train()
