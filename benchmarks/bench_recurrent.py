@@ -1,5 +1,9 @@
 """Training rate of grl's RecurrentPPO (``FastRecurrentPPO``) against sb3-contrib's own class.
 
+Variants: ``fast`` (``FastRecurrentPPO`` on raw observations and rewards), ``baselines`` (the
+default: the same class behind ppo2's observation and reward normalisation), and ``lstm`` (the
+whole-sequence LSTM alone, the class before the fast buffer).
+
 Baseline (ratio 1.0): sb3-contrib's ``RecurrentPPO`` (``--set baseline_style=sb3``), built by
 grl with the same keywords (PPO's table A.2 with an LSTM of 64; PPO's batch of 2048 collected
 by ``--n-envs`` environments, 8 as in the methods preset) and the same environments. Each
@@ -22,13 +26,14 @@ from guided_rl.experiments.train import build
 
 # sb3: sb3-contrib's class (the baseline); lstm: FastRecurrentPPO's whole-sequence LSTM alone,
 # with sb3-contrib's buffer and Adam parameter by parameter (the class before the fast buffer);
-# fast: FastRecurrentPPO as it trains
-STYLES = ("sb3", "lstm", "fast")
+# fast: FastRecurrentPPO as it trains on raw observations and rewards; baselines: the default,
+# FastRecurrentPPO behind ppo2's VecNormalize (BaselinesRecurrentPPO)
+STYLES = ("sb3", "lstm", "fast", "baselines")
 BATCH = 2048  # PPO's (table A.2)
 
 
 def model_of(task: str, variant: str, n_envs: int):
-    style = "sb3" if variant == "sb3" else "fast"
+    style = {"sb3": "sb3", "baselines": "baselines"}.get(variant, "fast")
     config = TrainConfig(
         task=f"guided_rl/{task}-v0",
         algo="recurrentppo",
@@ -67,7 +72,7 @@ def main() -> None:
             best[style] = max(best[style], batch / (time.perf_counter() - start))
     for style in STYLES:
         print(
-            f"{args.task} recurrentppo {style:<5} {args.n_envs} envs {best[style]:8.1f} steps/s  "
+            f"{args.task} recurrentppo {style:<9} {args.n_envs} envs {best[style]:8.1f} steps/s  "
             f"ratio {best[style] / best['sb3']:.2f}"
         )
 
