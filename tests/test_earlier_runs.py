@@ -255,3 +255,21 @@ def test_the_curves_travel_with_runs_csv_so_a_report_made_elsewhere_draws_them(t
     pd.testing.assert_frame_equal(
         pd.read_csv(tmp_path / "r4" / "tables.csv"), pd.read_csv(tmp_path / "r1" / "tables.csv")
     )
+
+
+def test_the_report_names_the_variant_its_tables_cannot_show(tmp_path):
+    """The tables name an algorithm as a preset's run would be named; a report that files some
+    of its cells under another variant says which, so its reader is not misled."""
+    runs = tmp_path / "runs"
+    _preset_run(runs, "c0", "copos", "partial", 0, np.arange(50.0) / 10)
+    _preset_run(runs, "t0", "trpo", "partial", 0, np.arange(50.0) / 20)
+    summary = tmp_path / "summary.csv"
+    text = build_report([runs], tmp_path / "r", n_boot=20, summary=summary,
+                        variant=["preset", "TRPO=sb3"]).read_text()  # fmt: skip
+    assert "Variants (summary.csv's `variant`; the tables name the algorithm only): " \
+        "TRPO: `sb3`." in text  # fmt: skip
+    assert "COPOS: `" not in text
+    assert dict(pd.read_csv(summary)[["algorithm", "variant"]].values) == {
+        "COPOS": "preset", "TRPO": "sb3"}  # fmt: skip
+    plain = build_report([runs], tmp_path / "p", n_boot=20, summary=tmp_path / "s.csv").read_text()
+    assert "Variants (" not in plain

@@ -1017,6 +1017,20 @@ def _unchecked_note(unchecked: list[str]) -> list[str]:
     ]
 
 
+def _variant_note(runs: pd.DataFrame, variants: dict[str, str]) -> list[str]:
+    """The report's word on the algorithms summarised under a variant other than ``preset``:
+    its tables name them as a preset's would, so a reader learns the variant here."""
+    named = {}
+    for algorithm in sorted(runs.loc[runs["finished"].astype(bool), "algorithm"].unique()):
+        name = variants.get(algorithm, variants.get("", "preset"))
+        if name != "preset":
+            named.setdefault(name, []).append(algorithm)
+    if not named:
+        return []
+    cells = "; ".join(f"{', '.join(algos)}: `{name}`" for name, algos in named.items())
+    return [f"Variants (summary.csv's `variant`; the tables name the algorithm only): {cells}.", ""]
+
+
 def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
     """The report's word on the runs it knows only from earlier reports' runs.csv."""
     n = int(runs["earlier"].astype(bool).sum()) if "earlier" in runs else 0
@@ -1132,6 +1146,7 @@ def build_report(
     if runset.runs.empty:
         raise ValueError("no finished run in " + ", ".join(map(str, earlier)))
     unchecked: list[str] = []
+    variants: dict[str, str] = {}
     if summary is not None:
         variants = parse_variants(variant)
         unchecked = _check_preset_runs(runset.runs, variants)
@@ -1171,6 +1186,7 @@ def build_report(
         "",
         *_earlier_note(runs, earlier),
         *_unchecked_note(unchecked),
+        *_variant_note(runs, variants),
         (
             f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
             "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "
