@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -218,35 +219,40 @@ def _interrupted_run(tmp_path):
     return out
 
 
+def _edit_meta(out: Path, edit) -> None:
+    """Change a run's recorded ``_meta`` in place, as another commit or default would have."""
+    config = json.loads((out / "config.json").read_text())
+    edit(config["_meta"])
+    (out / "config.json").write_text(json.dumps(config))
+
+
+def _refused_resume(out: Path, capsys) -> str:
+    """Resume ``out``, expect the one-line refusal, check nothing was touched; the error line."""
+    episodes = (out / "episodes.csv").read_bytes()
+    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
+    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
+    return capsys.readouterr().err.strip().splitlines()[-1]
+
+
 def test_a_checkpoint_of_other_code_names_the_commit_that_wrote_it(tmp_path, capsys):
     out = _interrupted_run(tmp_path)
     checkpoint = read_checkpoint(out / CHECKPOINT_NAME)
     rngs = checkpoint["envs"][0]["replay"]["rng_states"]  # the task's generators
     rngs["env.older_wrapper._np_random"] = rngs.pop(next(iter(rngs)))  # another env stack
     write_checkpoint(out / CHECKPOINT_NAME, checkpoint)
-    config = json.loads((out / "config.json").read_text())
-    config["_meta"]["system"]["git_commit"] = "0123456789abcdef"
-    (out / "config.json").write_text(json.dumps(config))
-    episodes = (out / "episodes.csv").read_bytes()
-    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()[-1]
+    _edit_meta(out, lambda meta: meta["system"].update(git_commit="0123456789abcdef"))
+    err = _refused_resume(out, capsys)
     assert "no random generator at ['env.older_wrapper._np_random']" in err
     assert "started by guided_rl commit 0123456789ab" in err
-    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
 
 
 def test_a_run_resumes_only_with_the_class_that_started_it(tmp_path, capsys):
     # e.g. a run begun before an algorithm's default baseline_style changed
     out = _interrupted_run(tmp_path)
-    config = json.loads((out / "config.json").read_text())
-    config["_meta"]["algorithm_class"] = "guided_rl.algos.older:OlderCOPOS"
-    (out / "config.json").write_text(json.dumps(config))
-    episodes = (out / "episodes.csv").read_bytes()
-    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()[-1]
+    _edit_meta(out, lambda meta: meta.update(algorithm_class="guided_rl.algos.older:OlderCOPOS"))
+    err = _refused_resume(out, capsys)
     assert "was started with guided_rl.algos.older:OlderCOPOS" in err
     assert "trains its config with guided_rl.algos.baselines:BaselinesTRPO" in err
-    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
 
 
 def test_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):
@@ -254,10 +260,7 @@ def test_corrupt_checkpoint_is_a_clear_error(tmp_path, capsys):
     data = bytearray((out / CHECKPOINT_NAME).read_bytes())
     data[len(data) // 2] ^= 0xFF
     (out / CHECKPOINT_NAME).write_bytes(bytes(data))
-    episodes = (out / "episodes.csv").read_bytes()
-    assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
-    assert "corrupt" in capsys.readouterr().err
-    assert (out / "episodes.csv").read_bytes() == episodes  # nothing touched
+    assert "corrupt" in _refused_resume(out, capsys)
 
     (out / CHECKPOINT_NAME).write_bytes(b"GRL-CHECKPOINT-1\nabc")  # half-written
     assert main(["train", *ARGS, "--steps", "200000", "--out", str(out)]) == 2
