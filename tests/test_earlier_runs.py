@@ -273,3 +273,20 @@ def test_the_report_names_the_variant_its_tables_cannot_show(tmp_path):
         "COPOS": "preset", "TRPO": "sb3"}  # fmt: skip
     plain = build_report([runs], tmp_path / "p", n_boot=20, summary=tmp_path / "s.csv").read_text()
     assert "Variants (" not in plain
+
+
+def test_a_summary_the_report_cannot_write_is_refused_before_the_report(tmp_path, capsys):
+    """A cell no --variant names, or a --summary file that is not a summary, is a one-line error
+    before the report folder or the summary is written."""
+    runs = tmp_path / "runs"
+    _preset_run(runs, "c0", "copos", "partial", 0, np.arange(50.0) / 10)
+    _preset_run(runs, "t0", "trpo", "partial", 0, np.arange(50.0) / 20)
+    summary = tmp_path / "summary.csv"
+    argv = ["report", str(runs), "--n-boot", "20", "--summary", str(summary)]
+    assert main([*argv, "--out", str(tmp_path / "a"), "--variant", "TRPO=sb3"]) == 2
+    assert "no --variant names the COPOS cells" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not summary.exists()
+    summary.write_text("task,seed\nHopper,0\n")
+    assert main([*argv, "--out", str(tmp_path / "b")]) == 2
+    assert f"{summary} is not a summary (lacks observability" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists() and summary.read_text() == "task,seed\nHopper,0\n"

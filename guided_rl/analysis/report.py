@@ -44,8 +44,10 @@ from guided_rl.analysis.summary import (
     merge_summary,
     parse_variants,
     preset_mismatch,
+    read_summary,
     seeds_text,
     summary_rows,
+    variant_of,
     verdict,
 )
 from guided_rl.envs.registry import TASKS
@@ -981,7 +983,7 @@ def _check_preset_runs(runs: pd.DataFrame, variants: dict[str, str]) -> list[str
     says how they were made). They stay in the summary, and the report names them
     (:func:`_unchecked_note`): refusing them would drop published cells, passing them silently
     would claim a check that did not happen."""
-    named = runs["algorithm"].map(lambda a: variants.get(a, variants.get(""))) == "preset"
+    named = runs["algorithm"].map(lambda a: variant_of(variants, a)) == "preset"
     unchecked = []
     for row in runs[runs["finished"].astype(bool) & named].itertuples():
         path = row.path
@@ -1022,8 +1024,8 @@ def _variant_note(runs: pd.DataFrame, variants: dict[str, str]) -> list[str]:
     its tables name them as a preset's would, so a reader learns the variant here."""
     named = {}
     for algorithm in sorted(runs.loc[runs["finished"].astype(bool), "algorithm"].unique()):
-        name = variants.get(algorithm, variants.get("", "preset"))
-        if name != "preset":
+        name = variant_of(variants, algorithm)
+        if name not in (None, "preset"):
             named.setdefault(name, []).append(algorithm)
     if not named:
         return []
@@ -1150,6 +1152,10 @@ def build_report(
     if summary is not None:
         variants = parse_variants(variant)
         unchecked = _check_preset_runs(runset.runs, variants)
+        # an unnamed cell or a file that is not a summary is refused before anything is written
+        cells = summary_rows(runset.runs, variants)
+        if Path(summary).exists():
+            read_summary(summary)
     if reference is not None:
         reference = _reference_algo(runset.runs, reference)
     out = Path(out)
@@ -1214,5 +1220,5 @@ def build_report(
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     if summary is not None:
-        merge_summary(summary, summary_rows(runset.runs, variants))
+        merge_summary(summary, cells)
     return report

@@ -123,6 +123,11 @@ def parse_variants(items: list[str] | str) -> dict[str, str]:
     return variants
 
 
+def variant_of(variants: dict[str, str], algorithm: str) -> str | None:
+    """The variant :func:`parse_variants`'s mapping gives an algorithm's cells (``None``: none)."""
+    return variants.get(algorithm, variants.get(""))
+
+
 def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFrame:
     """Summary rows of the *finished* runs of a run table (``runs.csv`` or a report's runs):
     one per (task, observability, algorithm), named ``variant`` (or ``variant[algorithm]``,
@@ -143,7 +148,7 @@ def summary_rows(runs: pd.DataFrame, variant: str | dict[str, str]) -> pd.DataFr
         values = group["last40"].to_numpy(float)
         mean, se, n = mean_se(values)
         theirs = ref.get((task, observability, algorithm))
-        name = variants.get(algorithm, variants.get(""))
+        name = variant_of(variants, algorithm)
         if name is None:
             raise ValueError(f"no --variant names the {algorithm} cells")
         rows.append(
