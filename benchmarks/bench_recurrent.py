@@ -33,7 +33,7 @@ BATCH = 2048  # PPO's (table A.2)
 
 
 def model_of(task: str, variant: str, n_envs: int):
-    style = {"sb3": "sb3", "baselines": "baselines"}.get(variant, "fast")
+    style = "fast" if variant == "lstm" else variant  # lstm: fast with the old buffer, Adam
     config = TrainConfig(
         task=f"guided_rl/{task}-v0",
         algo="recurrentppo",

@@ -75,7 +75,7 @@ class FilteredTake(RunningObsFilter):
         self.take = Take(start, stop)
 
     def update(self, x: th.Tensor) -> None:
-        super().update(self.take(x.reshape(x.shape[0], -1)))
+        super().update(self.take(x.flatten(1)))
 
     def forward(self, observations: th.Tensor) -> th.Tensor:
         return super().forward(self.take(observations.flatten(1)))

@@ -41,14 +41,14 @@ from guided_rl.analysis.stats import (
 )
 from guided_rl.analysis.summary import (
     dash,
-    merge_summary,
+    merged_summary,
     parse_variants,
     preset_mismatch,
-    read_summary,
     seeds_text,
     summary_rows,
     variant_of,
     verdict,
+    write_summary,
 )
 from guided_rl.envs.registry import TASKS
 from guided_rl.experiments.algorithms import ALGORITHMS, algorithm_label
@@ -1019,18 +1019,20 @@ def _unchecked_note(unchecked: list[str]) -> list[str]:
     ]
 
 
-def _variant_note(runs: pd.DataFrame, variants: dict[str, str]) -> list[str]:
-    """The report's word on the algorithms summarised under a variant other than ``preset``:
-    its tables name them as a preset's would, so a reader learns the variant here."""
-    named = {}
-    for algorithm in sorted(runs.loc[runs["finished"].astype(bool), "algorithm"].unique()):
-        name = variant_of(variants, algorithm)
-        if name not in (None, "preset"):
-            named.setdefault(name, []).append(algorithm)
-    if not named:
+def _variant_note(cells: pd.DataFrame | None) -> list[str]:
+    """The report's word on the algorithms its summary rows ``cells`` file under a variant
+    other than ``preset``: its tables name them as a preset's would, so a reader learns the
+    variant here."""
+    if cells is None:
         return []
-    cells = "; ".join(f"{', '.join(algos)}: `{name}`" for name, algos in named.items())
-    return [f"Variants (summary.csv's `variant`; the tables name the algorithm only): {cells}.", ""]
+    other = cells[cells["variant"] != "preset"].drop_duplicates(["variant", "algorithm"])
+    if other.empty:
+        return []
+    named = "; ".join(
+        f"{', '.join(sorted(group['algorithm']))}: `{name}`"
+        for name, group in other.groupby("variant", sort=False)
+    )
+    return [f"Variants (summary.csv's `variant`; the tables name the algorithm only): {named}.", ""]
 
 
 def _earlier_note(runs: pd.DataFrame, earlier: list[str | Path]) -> list[str]:
@@ -1148,14 +1150,13 @@ def build_report(
     if runset.runs.empty:
         raise ValueError("no finished run in " + ", ".join(map(str, earlier)))
     unchecked: list[str] = []
-    variants: dict[str, str] = {}
+    cells = merged = None
     if summary is not None:
         variants = parse_variants(variant)
         unchecked = _check_preset_runs(runset.runs, variants)
         # an unnamed cell or a file that is not a summary is refused before anything is written
         cells = summary_rows(runset.runs, variants)
-        if Path(summary).exists():
-            read_summary(summary)
+        merged = merged_summary(summary, cells)
     if reference is not None:
         reference = _reference_algo(runset.runs, reference)
     out = Path(out)
@@ -1192,7 +1193,7 @@ def build_report(
         "",
         *_earlier_note(runs, earlier),
         *_unchecked_note(unchecked),
-        *_variant_note(runs, variants),
+        *_variant_note(cells),
         (
             f"Table cells: for each seed the mean return of its last {LAST_N} training episodes "
             "(discounted, gamma 0.95, for RockSample), then the mean over seeds ± the standard "
@@ -1220,5 +1221,5 @@ def build_report(
     report = out / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     if summary is not None:
-        merge_summary(summary, cells)
+        write_summary(summary, merged)
     return report

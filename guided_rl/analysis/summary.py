@@ -185,9 +185,10 @@ def read_summary(path: str | Path) -> pd.DataFrame:
     return table
 
 
-def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
-    """Write ``rows`` into the summary at ``path``: rows of the same cell and variant are
-    replaced, all others kept; sorted by task, observability, algorithm, variant."""
+def merged_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
+    """The summary at ``path`` (if any) with ``rows`` merged in, not written: rows of the same
+    cell and variant are replaced, all others kept; sorted by task, observability, algorithm,
+    variant. A file that is not a summary is a clear error (:func:`read_summary`)."""
     path = Path(path)
     if path.exists():
         old = read_summary(path)
@@ -196,9 +197,20 @@ def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
         merged = pd.concat([old[keep][SUMMARY_COLUMNS], rows], ignore_index=True)
     else:
         merged = rows
-    merged = merged.sort_values(_KEY, kind="stable").reset_index(drop=True)
+    return merged.sort_values(_KEY, kind="stable").reset_index(drop=True)
+
+
+def write_summary(path: str | Path, table: pd.DataFrame) -> None:
+    """Write a table of :func:`merged_summary` to ``path``."""
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    merged.to_csv(path, index=False)
+    table.to_csv(path, index=False)
+
+
+def merge_summary(path: str | Path, rows: pd.DataFrame) -> pd.DataFrame:
+    """Write ``rows`` into the summary at ``path`` (:func:`merged_summary`); the merged table."""
+    merged = merged_summary(path, rows)
+    write_summary(path, merged)
     return merged
 
 
