@@ -522,7 +522,7 @@ def _add_eval(sub) -> None:
         description="Play episodes of a run's trained policy (model.zip, or the last checkpoint "
         "of a run still training), deterministic and stochastic, on the seeds of the run's own "
         "evaluations; print mean ± standard error of the task's metric (the discounted return "
-        "for RockSample) and append the rows to RUN/grl_eval.csv.",
+        "for RockSample) and append the rows to RUN/grl_eval.csv, where grl report finds them.",
     )
     _add_playback_options(p, episodes=20, episodes_help="episodes per policy (default 20)")
 

@@ -973,3 +973,73 @@ def test_a_reference_algorithm_s_partial_runs_are_faced_by_every_other_algorithm
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--reference dqn: not an algorithm" in err[0]
     assert not out.exists()
+
+
+def _played(folder: Path, rows: list[tuple[str, str, str, int, float]]) -> None:
+    """Write ``grl_eval.csv`` rows ``(source, view, policy, episodes, mean)`` for ``folder``."""
+    lines = ["step,source,view,policy,episodes,seed,metric,mean,stderr"]
+    lines += [f"4000,{s},{v},{p},{n},14000,return,{m},0.5" for s, v, p, n, m in rows]
+    (folder / "grl_eval.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_the_final_policy_played_by_grl_eval_is_reported_beside_the_last40(tmp_path):
+    """Each finished run's latest ``grl eval`` of model.zip on the test view is its played
+    score (a checkpoint's or another view's rows are diagnoses and do not count); the report
+    shows it cell by cell beside the same seeds' last-40, tests it against partial with both
+    policies in one Holm family, and the scores travel with runs.csv to a later report."""
+    runs = tmp_path / "runs"
+    for seed in range(3):
+        partial = make_run(runs, f"p{seed}", HOPPER, "trpo", "partial", seed, [10.0 + seed] * 40)
+        _played(
+            partial,
+            [
+                ("model.zip", "test", "deterministic", 20, 99.0),  # superseded below
+                ("model.zip", "test", "deterministic", 50, 1.0 + seed),
+                ("model.zip", "test", "stochastic", 50, 5.0 + seed),
+                ("checkpoint.pkl", "test", "deterministic", 50, 500.0),
+                ("model.zip", "full", "deterministic", 50, 500.0),
+            ],
+        )
+        guided = make_run(runs, f"g{seed}", HOPPER, "trpo", "guided", seed, [20.0 + seed] * 40)
+        _played(
+            guided,
+            [
+                ("model.zip", "test", "deterministic", 50, 11.0 + seed),
+                ("model.zip", "test", "stochastic", 40 if seed == 2 else 50, 2.5 + 2 * seed),
+            ],
+        )
+    make_run(runs, "p3", HOPPER, "trpo", "partial", 3, [13.0] * 40)  # finished, never played
+    path = build_report([runs], tmp_path / "report", n_boot=50)
+    table = pd.read_csv(tmp_path / "report" / "runs.csv").set_index(["algorithm", "seed"])
+    assert table.loc[("TRPO", 0), "played_deterministic"] == 1.0  # the latest model.zip row
+    assert table.loc[("TRPO", 1), "played_stochastic"] == 6.0
+    assert table.loc[("TRPO", 0), "played_episodes"] == 50
+    assert table.loc[("TRPO-guided", 2), "played_episodes"] == 40  # the fewer of the two
+    assert np.isnan(table.loc[("TRPO", 3), "played_episodes"])
+    played = pd.read_csv(tmp_path / "report" / "played.csv").set_index("policy")
+    det, sto = played.loc["deterministic"], played.loc["stochastic"]
+    assert det["mean"] == 12.0 and det["partial_mean"] == 2.0 and det["partial_seeds"] == 3
+    assert det["p_improvement"] == 1.0 and sto["p_improvement"] == pytest.approx(2 / 9)
+    want = sps.mannwhitneyu([2.5, 4.5, 6.5], [5.0, 6.0, 7.0], method="exact").pvalue
+    assert sto["mann_whitney_p"] == pytest.approx(want)
+    assert det["holm_p"] == pytest.approx(2 * det["mann_whitney_p"])  # one family of two
+    text = path.read_text()
+    assert (
+        "| Hopper | TRPO | partial | 3 (4) | 50 | 2.00 ± 0.58 | 6.00 ± 0.58 | 11.00 ± 0.58 |"
+        in text
+    )
+    assert "| Hopper | TRPO-guided | partial | 3 (3) | 40-50 | 12.00 ± 0.58 |" in text
+    assert "| Hopper | TRPO | guided | deterministic | 12.00 (3) | 2.00 (3) | 1.00 | 0.1 |" in text
+    # the played scores travel with runs.csv: a report of it alone shows the same section
+    again = build_report(
+        [], tmp_path / "again", n_boot=50, earlier=[tmp_path / "report" / "runs.csv"]
+    )
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "again" / "played.csv"), played.reset_index()
+    )
+    assert "| Hopper | TRPO | partial | 3 (4) | 50 | 2.00 ± 0.58 |" in again.read_text()
+
+
+def test_a_report_without_played_runs_has_no_played_section(report):
+    assert "## The final policy, played" not in report.read_text()
+    assert not (report.parent / "played.csv").exists()

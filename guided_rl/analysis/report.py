@@ -19,6 +19,7 @@ from guided_rl.analysis.runs import (
     CURVES_FILE,
     EARLIER_SEPARATOR,
     LAST_N,
+    POLICIES,
     RunSet,
     add_earlier_runs,
     earliest_source,
@@ -61,6 +62,7 @@ __all__ = [
     "between_methods_frame",
     "build_report",
     "normalised_scores",
+    "played_frame",
     "table_frame",
 ]
 
@@ -263,10 +265,11 @@ def aggregate_frame(
     return pd.DataFrame(rows, columns=AGGREGATE_COLUMNS)
 
 
-def _finished_scores(runset: RunSet) -> pd.DataFrame:
-    """The finished runs with a score: a test compares final scores."""
+def _finished_scores(runset: RunSet, score: str = "last40") -> pd.DataFrame:
+    """The finished runs with a ``score`` (a column of the run set): a test compares final
+    scores."""
     runs = runset.runs[runset.runs["finished"].astype(bool)]
-    return runs[np.isfinite(runs["last40"].to_numpy(float))]
+    return runs[np.isfinite(runs[score].to_numpy(float))]
 
 
 def _contending_methods(runs: pd.DataFrame, algo: str) -> list[str]:
@@ -341,9 +344,9 @@ def _with_holm(rows: list[dict], columns: list[str], alpha: float) -> pd.DataFra
     return table
 
 
-def _scores(cell: pd.DataFrame, task: str) -> np.ndarray:
-    """The last-40 scores of one cell's runs on ``task``."""
-    return cell.loc[cell["task"] == task, "last40"].to_numpy(float)
+def _scores(cell: pd.DataFrame, task: str, score: str = "last40") -> np.ndarray:
+    """The ``score`` (last-40 unless told) of one cell's runs on ``task``."""
+    return cell.loc[cell["task"] == task, score].to_numpy(float)
 
 
 def against_partial_frame(
@@ -359,18 +362,38 @@ def against_partial_frame(
     that p Holm-adjusted over every row of the table (the family of this report's
     comparisons), Welch's p, and ``verdict``: ``above`` / ``below`` where the adjusted p is
     under ``alpha``, else ``n.s.``. Unfinished runs are left out: a test compares final scores."""
-    runs = _finished_scores(runset)
+    return _with_holm(_against_partial_rows(runset, reference), AGAINST_PARTIAL_COLUMNS, alpha)
+
+
+def _against_partial_rows(
+    runset: RunSet, reference: str | None, score: str = "last40"
+) -> list[dict]:
+    """The rows of :func:`against_partial_frame` before Holm, on the runs' ``score``."""
+    runs = _finished_scores(runset, score)
     rows = []
     for algo, regime, method, partial, against in _contenders(runs, reference):
         for task in sorted(set(method["task"]) & set(partial["task"])):
-            row = _test_row(_scores(method, task), _scores(partial, task))
+            row = _test_row(_scores(method, task, score), _scores(partial, task, score))
             row["partial_seeds"] = row.pop("other_seeds")
             row["partial_mean"] = row.pop("other_mean")
             rows.append(
                 {"task": task, "algorithm": algorithm_label(algo), "method": regime,
                  "against": against, **row}
             )  # fmt: skip
-    return _with_holm(rows, AGAINST_PARTIAL_COLUMNS, alpha)
+    return rows
+
+
+def played_frame(runset: RunSet, alpha: float = 0.05, reference: str | None = None) -> pd.DataFrame:
+    """The tests of :func:`against_partial_frame` on the final policy played with ``grl
+    eval`` (``played_deterministic``, ``played_stochastic``) instead of the last-40 score:
+    one row per policy and comparison, for the finished runs that were played, Holm-adjusted
+    over both policies' rows together (one family: the same question asked twice)."""
+    rows = [
+        {"policy": policy, **row}
+        for policy in POLICIES
+        for row in _against_partial_rows(runset, reference, f"played_{policy}")
+    ]
+    return _with_holm(rows, ["policy", *AGAINST_PARTIAL_COLUMNS], alpha)
 
 
 def between_methods_frame(runset: RunSet, alpha: float = 0.05) -> pd.DataFrame:
@@ -838,6 +861,77 @@ def _aggregate_section(
     return lines
 
 
+def _mean_se_text(values: np.ndarray) -> str:
+    """``mean ± se`` of ``values`` (the mean alone for one)."""
+    mean, se, n = mean_se(values)
+    return _num(mean) if n < 2 else f"{_num(mean)} ± {_num(se)}"
+
+
+def _played_section(runs: pd.DataFrame, played: pd.DataFrame) -> list[str]:
+    """The final policies that ``grl eval`` played, cell by cell, beside the same seeds'
+    last-40, and their tests against partial (:func:`played_frame`); nothing where no run
+    was played."""
+    finished = runs[runs["finished"].astype(bool)]
+    were_played = np.isfinite(finished["played_episodes"].to_numpy(float))
+    if not were_played.any():
+        return []
+    lines = [
+        "## The final policy, played (`grl eval`)",
+        "",
+        (
+            f"The tables' last-{LAST_N} is the training policy's, its exploration included, "
+            "over the episodes of its last updates. Here is the final model (`model.zip`) of "
+            "each finished run that `grl eval RUN --episodes N` played on its test view (its "
+            "latest rows in `grl_eval.csv`): the mean of the task's metric over N episodes, "
+            "deterministic and stochastic, then the mean over those seeds ± the standard "
+            f"error, beside the last-{LAST_N} of the same seeds. A second measure beside the "
+            "table's: where the two disagree it says what the last-40 hides, not that a test "
+            "gets a second chance."
+        ),
+        "",
+        "| Task | Algorithm | Observability | seeds played (finished) | episodes | "
+        f"deterministic | stochastic | last-{LAST_N} (same seeds) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    order = ["task", "algorithm", "observability"]
+    for (task, algorithm, observability), cell in finished.groupby(order, sort=True):
+        cell_played = cell[np.isfinite(cell["played_episodes"].to_numpy(float))]
+        if cell_played.empty:
+            continue
+        episodes = sorted({int(e) for e in cell_played["played_episodes"]})
+        episodes_text = f"{episodes[0]}" + (f"-{episodes[-1]}" if len(episodes) > 1 else "")
+        shown = [
+            _mean_se_text(cell_played[c].to_numpy(float))
+            for c in ("played_deterministic", "played_stochastic", "last40")
+        ]
+        lines.append(
+            f"| {task} | {algorithm} | {observability} | {len(cell_played)} ({len(cell)}) | "
+            f"{episodes_text} | " + " | ".join(shown) + " |"
+        )
+    lines.append("")
+    if played.empty:
+        return lines
+    lines += [
+        (
+            "Each method's played seeds against the partial seeds it faces in the tests "
+            "above, policy by policy ([played.csv](played.csv)): the columns of those tests, "
+            f"Holm-adjusted over these {len(played)} comparison(s)."
+        ),
+        "",
+        "| Task | Algorithm | method | policy | mean (seeds) | partial (seeds) | P(X > Y) | "
+        "Mann-Whitney p | Holm p | Welch p | verdict |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in played.itertuples():
+        faced = "" if r.against == BASELINE_METHOD else f"{r.against}: "
+        lines.append(
+            f"| {r.task} | {r.algorithm} | {r.method} | {r.policy} | {_num(r.mean)} ({r.seeds}) "
+            f"| {faced}{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, False)}"
+        )
+    lines.append("")
+    return lines
+
+
 def _comparison_caveats(runs: pd.DataFrame, reference: str | None = None) -> list[str]:
     """What a P(method > partial) above does not control for: a method's runs with another
     budget than the partial runs they face (a student given a teacher's steps on top), or
@@ -886,6 +980,9 @@ RUN_COLUMNS = (
     "eval_step",
     "eval_deterministic",
     "eval_stochastic",
+    "played_episodes",
+    "played_deterministic",
+    "played_stochastic",
     "wall_minutes",
     "resumed_from_step",
     "code",
@@ -1180,6 +1277,9 @@ def build_report(
     escapes = escapes_frame(table, runset.runs)
     if len(escapes):
         escapes.to_csv(out / "escapes.csv", index=False)
+    played = played_frame(runset, reference=reference)
+    if len(played):
+        played.to_csv(out / "played.csv", index=False)
 
     runs = runset.runs
     n_unfinished = int((~runs["finished"]).sum())
@@ -1208,12 +1308,14 @@ def build_report(
         + (", [against_partial.csv](against_partial.csv)" if len(against) else "")
         + (", [between_methods.csv](between_methods.csv)" if len(between) else "")
         + (", [escapes.csv](escapes.csv)" if len(escapes) else "")
+        + (", [played.csv](played.csv)" if len(played) else "")
         + ".",
         "",
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out, escapes)
     lines += _aggregate_section(aggregate, runs, against, between, reference)
+    lines += _played_section(runs, played)
     lines += _runs_section(runs, listed)
     if runset.excluded:
         lines += ["", "## Excluded runs", "", "Left out of every table, figure and statistic:", ""]

@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.envs.registry import MUJOCO_TASKS, TASKS
+from guided_rl.experiments.loading import EVAL_CSV
 from guided_rl.experiments.lock import LOCK_NAME
 from guided_rl.methods import REGIMES, get_method
 
@@ -53,6 +54,9 @@ _LOG_FILES = ("episodes.csv", "progress.csv", "summary.json")
 _EPISODE_COLUMNS = ("step", "return", "discounted_return")
 _PROGRESS_COLUMNS = ("step", "entropy")
 _EVAL_COLUMNS = ("step", "policy", "mean_return", "mean_discounted_return")
+_PLAYED_COLUMNS = ("step", "source", "view", "policy", "episodes", "mean")
+POLICIES = ("deterministic", "stochastic")
+"""The two ways a trained policy is played: its most likely action, or a sample."""
 _CONFIG_KEYS = ("task", "algo", "regime", "seed")
 _ROCKSAMPLE = re.compile(r"^RockSample-(\d+)-(\d+)$")
 
@@ -319,6 +323,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
     )
 
     final_eval = _final_evaluation(folder / "eval.csv", metric)
+    played = _played_evaluation(folder / EVAL_CSV if finished else None)
 
     values = episodes[metric].to_numpy(dtype=float)
     if finished:
@@ -370,6 +375,7 @@ def _load_run(folder: Path, index: int) -> tuple[dict, pd.DataFrame, pd.DataFram
         **_provenance(config, summary),
         "resumed_from_step": float(summary.get("resumed_from_step") or np.nan),
         **final_eval,
+        **played,
     }
     return row, episodes, progress
 
@@ -424,10 +430,31 @@ def _final_evaluation(path: Path, metric: str) -> dict[str, float]:
         return result
     last = frame[frame["step"] == frame["step"].max()]
     result["eval_step"] = float(last["step"].iloc[0])
-    for policy in ("deterministic", "stochastic"):
+    for policy in POLICIES:
         rows = last[last["policy"] == policy]
         if len(rows):
             result[f"eval_{policy}"] = float(rows[f"mean_{metric}"].iloc[-1])
+    return result
+
+
+def _played_evaluation(path: Path | None) -> dict[str, float]:
+    """The latest ``grl eval`` of a finished run's final model (``model.zip``) on its test
+    view, from ``grl_eval.csv``: the mean of the task's metric for each policy and the
+    episodes played (the fewer of the two). NaN where there is none: evaluations of a
+    checkpoint or on another view are diagnoses, not the run's result."""
+    result = {"played_episodes": np.nan} | {f"played_{policy}": np.nan for policy in POLICIES}
+    if path is None or not path.is_file():
+        return result
+    frame = _read_csv(path, _PLAYED_COLUMNS, text=("source", "view", "policy", "metric"))
+    final = frame[(frame["source"] == "model.zip") & (frame["view"] == "test")]
+    episodes = []
+    for policy in POLICIES:
+        rows = final[final["policy"] == policy]
+        if len(rows):
+            result[f"played_{policy}"] = float(rows["mean"].iloc[-1])
+            episodes.append(float(rows["episodes"].iloc[-1]))
+    if episodes:
+        result["played_episodes"] = min(episodes)
     return result
 
 
@@ -753,6 +780,9 @@ def add_earlier_runs(runset: RunSet, tables: list[str | Path]) -> RunSet:
                             "eval_step",
                             "eval_deterministic",
                             "eval_stochastic",
+                            "played_episodes",
+                            "played_deterministic",
+                            "played_stochastic",
                             "wall_minutes",
                             "resumed_from_step",
                         )
