@@ -500,11 +500,17 @@ def _compare(args: argparse.Namespace, argv: list[str]) -> int:
     return 0
 
 
-def _add_playback_options(p: argparse.ArgumentParser, episodes: int, episodes_help: str) -> None:
-    """What ``grl eval`` and ``grl record`` share: the run, how many episodes, the view, seed."""
+def _add_playback_options(
+    p: argparse.ArgumentParser, episodes: int, episodes_help: str, many: bool = False
+) -> None:
+    """What ``grl eval`` and ``grl record`` share: the run (``many``: one or more run
+    folders or folders of runs), how many episodes, the view, the seed."""
     from guided_rl.experiments.loading import VIEWS
 
-    p.add_argument("run", help="run folder")
+    if many:
+        p.add_argument("run", nargs="+", help="run folders, or folders of runs (a sweep's --out)")
+    else:
+        p.add_argument("run", help="run folder")
     p.add_argument("--episodes", type=int, default=episodes, help=episodes_help)
     p.add_argument(
         "--view",
@@ -522,23 +528,60 @@ def _add_eval(sub) -> None:
         description="Play episodes of a run's trained policy (model.zip, or the last checkpoint "
         "of a run still training), deterministic and stochastic, on the seeds of the run's own "
         "evaluations; print mean ± standard error of the task's metric (the discounted return "
-        "for RockSample) and append the rows to RUN/grl_eval.csv, where grl report finds them.",
+        "for RockSample) and append the rows to RUN/grl_eval.csv, where grl report finds them. "
+        "A folder that holds runs (a sweep's) plays each finished run under it that has not "
+        "been played so (same model, episodes, view and seed).",
     )
-    _add_playback_options(p, episodes=20, episodes_help="episodes per policy (default 20)")
+    _add_playback_options(p, 20, "episodes per policy (default 20)", many=True)
+
+
+def _runs_to_eval(paths: list[str]) -> list[tuple[Path, bool]]:
+    """``(run folder, named)`` for every run ``grl eval`` is given: a run folder itself
+    (``named``: played whatever it holds), or each finished run (``model.zip``) under a
+    folder of runs. Refused, naming the path, before anything is played."""
+    from guided_rl.analysis.runs import find_runs
+
+    runs: list[tuple[Path, bool]] = []
+    for raw in paths:
+        path = Path(raw)
+        if (path / "config.json").is_file():
+            runs.append((path, True))
+            continue
+        found = [(run, False) for run in find_runs(path) if (run / "model.zip").is_file()]
+        if not found:
+            raise ValueError(f"{path} holds no finished run (no model.zip under it)")
+        runs += found
+    return runs
 
 
 def _eval(args: argparse.Namespace, argv: list[str]) -> int:
-    from guided_rl.experiments.loading import EVAL_CSV, append_rows, evaluate_run, load
-
-    run = load(args.run)
-    rows = evaluate_run(run, episodes=args.episodes, view=args.view, seed=args.seed)
-    print(
-        f"grl eval: {run.path} at step {run.step} ({run.source}), {args.view} view, "
-        f"{args.episodes} episodes from seed {rows[0]['seed']}, metric {run.metric}"
+    from guided_rl.experiments.loading import (
+        EVAL_CSV,
+        append_rows,
+        check_episodes,
+        evaluate_run,
+        load,
+        was_played,
     )
-    for row in rows:
-        print(f"  {row['policy']:<13} {row['mean']:.3f} ± {row['stderr']:.3f}")
-    append_rows(run.path / EVAL_CSV, rows)
+
+    check_episodes(args.episodes)
+    # every run loads before one is played: a bad folder among them writes nothing
+    runs = [(load(path), named) for path, named in _runs_to_eval(args.run)]
+    skipped = 0
+    for run, named in runs:
+        if not named and was_played(run, args.episodes, args.view, args.seed):
+            skipped += 1
+            continue
+        rows = evaluate_run(run, episodes=args.episodes, view=args.view, seed=args.seed)
+        print(
+            f"grl eval: {run.path} at step {run.step} ({run.source}), {args.view} view, "
+            f"{args.episodes} episodes from seed {rows[0]['seed']}, metric {run.metric}"
+        )
+        for row in rows:
+            print(f"  {row['policy']:<13} {row['mean']:.3f} ± {row['stderr']:.3f}")
+        append_rows(run.path / EVAL_CSV, rows)
+    if skipped:
+        print(f"grl eval: {skipped} of {len(runs)} run(s) already played so (grl_eval.csv)")
     return 0
 
 
@@ -562,13 +605,8 @@ def _add_imitation(sub) -> None:
 
 
 def _imitation(args: argparse.Namespace, argv: list[str]) -> int:
-    from guided_rl.experiments.imitation import (
-        check_episodes,
-        imitation,
-        imitation_table,
-        write_steps,
-    )
-    from guided_rl.experiments.loading import load
+    from guided_rl.experiments.imitation import imitation, imitation_table, write_steps
+    from guided_rl.experiments.loading import check_episodes, load
 
     check_episodes(args.episodes)
     if args.csv and Path(args.csv).is_dir():

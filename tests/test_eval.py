@@ -130,9 +130,46 @@ def test_a_run_still_training_loads_from_its_last_checkpoint(tmp_path):
         proc.wait()
 
 
+def test_a_folder_of_runs_plays_each_finished_run_once(tmp_path, finished_run, capsys):
+    """``grl eval SWEEP`` plays every finished run under it and skips, on a second call, the
+    runs already played with the same episodes, view and seed; a run that has not finished
+    (no model.zip) is left alone, and a run folder named itself is always played."""
+    import shutil
+
+    sweep = tmp_path / "sweep"
+    for name in ("a", "b"):
+        shutil.copytree(finished_run, sweep / "task" / name, ignore=shutil.ignore_patterns("grl_*"))
+    unfinished = sweep / "task" / "c"
+    shutil.copytree(finished_run, unfinished, ignore=shutil.ignore_patterns("grl_*", "model.zip"))
+    assert main(["eval", str(sweep), "--episodes", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("grl eval: ") == 2 and "already played" not in printed
+    assert not (unfinished / "grl_eval.csv").exists()
+    played = pd.read_csv(sweep / "task" / "a" / "grl_eval.csv")
+    assert list(played["policy"]) == ["deterministic", "stochastic"]
+    assert main(["eval", str(sweep), "--episodes", "2"]) == 0
+    assert "2 of 2 run(s) already played so" in capsys.readouterr().out
+    assert main(["eval", str(sweep), "--episodes", "3"]) == 0  # other episodes: played again
+    assert capsys.readouterr().out.count(" 3 episodes from seed") == 2
+    assert main(["eval", str(sweep / "task" / "a"), "--episodes", "2"]) == 0
+    assert len(pd.read_csv(sweep / "task" / "a" / "grl_eval.csv")) == 6
+
+
 def test_bad_run_folder_and_episodes_are_one_line_errors(tmp_path, finished_run, capsys):
     assert main(["eval", str(tmp_path)]) == 2
-    assert "is not a run folder (no config.json)" in capsys.readouterr().err
+    assert "no run folder (config.json with" in capsys.readouterr().err
+    assert main(["eval", str(tmp_path / "missing")]) == 2
+    assert "run path does not exist" in capsys.readouterr().err
+    # a bad run among good ones: refused before any is played
+    (tmp_path / "untrained").mkdir()
+    (tmp_path / "untrained" / "config.json").write_bytes(
+        (finished_run / "config.json").read_bytes()
+    )
+    log = finished_run / "grl_eval.csv"
+    before = log.read_bytes() if log.exists() else None
+    assert main(["eval", str(finished_run), str(tmp_path / "untrained")]) == 2
+    assert "has no trained model yet" in capsys.readouterr().err
+    assert (log.read_bytes() if log.exists() else None) == before
     assert main(["eval", str(finished_run), "--episodes", "0"]) == 2
     err = capsys.readouterr().err
     assert "--episodes must be a positive integer" in err and err.count("\n") == 1

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spaces
 
-from guided_rl.experiments.loading import LoadedRun
+from guided_rl.experiments.loading import LoadedRun, check_episodes
 
 #: the two groups of steps, in the order they are reported
 GROUPS = ("complete", "hidden")
@@ -93,12 +93,6 @@ def teacher_folder(run: LoadedRun) -> Path:
     if not (folder / "config.json").is_file():
         raise ValueError(f"{run.path}: its teacher {folder} is not a run folder here")
     return folder
-
-
-def check_episodes(episodes: object) -> None:
-    """Raise ``ValueError`` unless ``episodes`` is a positive integer."""
-    if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"--episodes must be a positive integer, got {episodes!r}")
 
 
 def imitation(run: LoadedRun, episodes: int = 10, seed: int | None = None) -> Imitation:

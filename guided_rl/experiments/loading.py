@@ -115,6 +115,12 @@ def load(run: str | Path) -> LoadedRun:
     return LoadedRun(path, config, model, int(model.num_timesteps), source)
 
 
+def check_episodes(episodes: Any) -> None:
+    """Refuse an episode count that is not a positive integer (``--episodes``)."""
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"--episodes must be a positive integer, got {episodes!r}")
+
+
 def evaluate_run(
     run: LoadedRun, episodes: int = 20, view: str = "test", seed: int | None = None
 ) -> list[dict[str, Any]]:
@@ -122,15 +128,10 @@ def evaluate_run(
     row per policy with the mean and standard error of the task's metric. The default seeds
     are those of the run's own evaluations, so the first ``eval_episodes`` episodes reproduce
     the last row of ``eval.csv`` for a finished run."""
-    from guided_rl.experiments.evaluation import (
-        episode_results,
-        evaluation_seed,
-        seed_policy_sampling,
-    )
+    from guided_rl.experiments.evaluation import episode_results, seed_policy_sampling
 
-    if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"--episodes must be a positive integer, got {episodes!r}")
-    first = evaluation_seed(run.config.seed) if seed is None else seed
+    check_episodes(episodes)
+    first = first_episode_seed(run, seed)
     env = run.make_env(view)
     rows = []
     try:
@@ -160,6 +161,29 @@ def evaluate_run(
     finally:
         env.close()
     return rows
+
+
+def first_episode_seed(run: LoadedRun, seed: int | None = None) -> int:
+    """The seed of the first episode ``evaluate_run`` plays: ``seed``, else the run's own."""
+    from guided_rl.experiments.evaluation import evaluation_seed
+
+    return evaluation_seed(run.config.seed) if seed is None else seed
+
+
+def was_played(run: LoadedRun, episodes: int, view: str = "test", seed: int | None = None) -> bool:
+    """Whether ``run.path/grl_eval.csv`` already holds both policies' rows of this model
+    (its step and source) played for ``episodes`` on ``view`` from the same first seed."""
+    path = run.path / EVAL_CSV
+    if not path.is_file():
+        return False
+    wanted = (str(run.step), run.source, view, str(episodes), str(first_episode_seed(run, seed)))
+    with path.open(newline="") as f:
+        policies = {
+            row.get("policy")
+            for row in csv.DictReader(f)
+            if tuple(row.get(k) for k in ("step", "source", "view", "episodes", "seed")) == wanted
+        }
+    return {"deterministic", "stochastic"} <= policies
 
 
 def append_rows(path: Path, rows: list[dict[str, Any]]) -> None:
