@@ -467,14 +467,20 @@ def _against_partial_section(table: pd.DataFrame) -> list[str]:
         "Mann-Whitney p | Holm p | Welch p | verdict |" + header,
         "|---|---|---|---|---|---|---|---|---|---|" + rule,
     ]
-    for r in table.itertuples():
-        faced = "" if r.against == BASELINE_METHOD else f"{r.against}: "
-        lines.append(
-            f"| {r.task} | {r.algorithm} | {r.method} | {_num(r.mean)} ({r.seeds}) | "
-            f"{faced}{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, per_task)}"
-        )
+    lines += [_against_partial_row(r, per_task) for r in table.itertuples()]
     lines.append("")
     return lines
+
+
+def _against_partial_row(r, per_task: bool) -> str:
+    """One Markdown row of a test against partial, with its ``policy`` where the table has
+    one (:func:`played_frame`)."""
+    faced = "" if r.against == BASELINE_METHOD else f"{r.against}: "
+    policy = f" {r.policy} |" if hasattr(r, "policy") else ""
+    return (
+        f"| {r.task} | {r.algorithm} | {r.method} |{policy} {_num(r.mean)} ({r.seeds}) | "
+        f"{faced}{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, per_task)}"
+    )
 
 
 def _reference_clause(table: pd.DataFrame) -> str:
@@ -872,8 +878,8 @@ def _played_section(runs: pd.DataFrame, played: pd.DataFrame) -> list[str]:
     last-40, and their tests against partial (:func:`played_frame`); nothing where no run
     was played."""
     finished = runs[runs["finished"].astype(bool)]
-    were_played = np.isfinite(finished["played_episodes"].to_numpy(float))
-    if not were_played.any():
+    finished = finished.assign(played=np.isfinite(finished["played_episodes"].to_numpy(float)))
+    if not finished["played"].any():
         return []
     lines = [
         "## The final policy, played (`grl eval`)",
@@ -895,7 +901,7 @@ def _played_section(runs: pd.DataFrame, played: pd.DataFrame) -> list[str]:
     ]
     order = ["task", "algorithm", "observability"]
     for (task, algorithm, observability), cell in finished.groupby(order, sort=True):
-        cell_played = cell[np.isfinite(cell["played_episodes"].to_numpy(float))]
+        cell_played = cell[cell["played"]]
         if cell_played.empty:
             continue
         episodes = sorted({int(e) for e in cell_played["played_episodes"]})
@@ -922,12 +928,7 @@ def _played_section(runs: pd.DataFrame, played: pd.DataFrame) -> list[str]:
         "Mann-Whitney p | Holm p | Welch p | verdict |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in played.itertuples():
-        faced = "" if r.against == BASELINE_METHOD else f"{r.against}: "
-        lines.append(
-            f"| {r.task} | {r.algorithm} | {r.method} | {r.policy} | {_num(r.mean)} ({r.seeds}) "
-            f"| {faced}{_num(r.partial_mean)} ({r.partial_seeds}) | {_test_cells(r, False)}"
-        )
+    lines += [_against_partial_row(r, False) for r in played.itertuples()]
     lines.append("")
     return lines
 
