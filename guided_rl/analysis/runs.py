@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from guided_rl.envs.registry import MUJOCO_TASKS, TASKS
-from guided_rl.experiments.loading import EVAL_CSV
+from guided_rl.experiments.loading import EVAL_CSV, POLICIES
 from guided_rl.experiments.lock import LOCK_NAME
 from guided_rl.methods import REGIMES, get_method
 
@@ -55,8 +55,6 @@ _EPISODE_COLUMNS = ("step", "return", "discounted_return")
 _PROGRESS_COLUMNS = ("step", "entropy")
 _EVAL_COLUMNS = ("step", "policy", "mean_return", "mean_discounted_return")
 _PLAYED_COLUMNS = ("step", "source", "view", "policy", "episodes", "mean")
-POLICIES = ("deterministic", "stochastic")
-"""The two ways a trained policy is played: its most likely action, or a sample."""
 _CONFIG_KEYS = ("task", "algo", "regime", "seed")
 _ROCKSAMPLE = re.compile(r"^RockSample-(\d+)-(\d+)$")
 

@@ -11,6 +11,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
+from guided_rl.experiments.loading import POLICIES
 from guided_rl.experiments.logging import CsvLog
 
 EVAL_FIELDS = (
@@ -142,7 +143,7 @@ class PeriodicEvaluation(BaseCallback):
             self._env = self.make_env()
         saved = torch.get_rng_state(), np.random.get_state(), random.getstate()
         # Each evaluation sees the same fixed episodes: seeds depend on the run seed only.
-        for policy, deterministic in (("deterministic", True), ("stochastic", False)):
+        for policy, deterministic in POLICIES.items():
             result = evaluate(
                 self.model,
                 self._env,

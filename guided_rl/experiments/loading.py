@@ -28,6 +28,9 @@ import numpy as np
 from guided_rl.experiments.config import TrainConfig
 
 VIEWS = ("test", "full", "partial")
+POLICIES = {"deterministic": True, "stochastic": False}
+"""The two ways a trained policy is played (``policy`` in eval.csv and grl_eval.csv), each
+with ``predict``'s ``deterministic``: its most likely action, or a sample."""
 EVAL_CSV = "grl_eval.csv"
 EVAL_CSV_FIELDS = (
     "step",
@@ -135,7 +138,7 @@ def evaluate_run(
     env = run.make_env(view)
     rows = []
     try:
-        for policy, deterministic in (("deterministic", True), ("stochastic", False)):
+        for policy, deterministic in POLICIES.items():
             seed_policy_sampling(first)  # as the run's own evaluations do
             results = episode_results(
                 run.model, env, episodes, deterministic, first, run.config.report_gamma
@@ -183,7 +186,7 @@ def was_played(run: LoadedRun, episodes: int, view: str = "test", seed: int | No
             for row in csv.DictReader(f)
             if tuple(row.get(k) for k in ("step", "source", "view", "episodes", "seed")) == wanted
         }
-    return {"deterministic", "stochastic"} <= policies
+    return set(POLICIES) <= policies
 
 
 def append_rows(path: Path, rows: list[dict[str, Any]]) -> None:
