@@ -430,6 +430,14 @@ def _add_report(sub) -> None:
         help="an algorithm (e.g. copos) whose partial runs every other algorithm's partial "
         "runs and methods face too, in P(X > Y) and the tests against partial",
     )
+    p.add_argument(
+        "--normalise",
+        choices=("runs", "thesis"),
+        default="runs",
+        help="how the aggregate's IQM puts tasks on one scale: runs (default; min-max over the "
+        "report's runs of each task, so it moves with the runs a report holds) or thesis "
+        "(0 = the thesis's worst cell of the task, 1 = its best: one scale in every report)",
+    )
 
 
 def _report(args: argparse.Namespace, argv: list[str]) -> int:
@@ -453,6 +461,7 @@ def _report(args: argparse.Namespace, argv: list[str]) -> int:
         variant=args.variant or ["preset"],
         earlier=args.earlier,
         reference=args.reference,
+        normalise=args.normalise,
     )
     print(f"grl report: wrote {path}" + (f" and {args.summary}" if args.summary else ""))
     return 0

@@ -1043,3 +1043,43 @@ def test_the_final_policy_played_by_grl_eval_is_reported_beside_the_last40(tmp_p
 def test_a_report_without_played_runs_has_no_played_section(report):
     assert "## The final policy, played" not in report.read_text()
     assert not (report.parent / "played.csv").exists()
+
+
+def test_thesis_normalisation_keeps_its_scale_whatever_runs_a_report_holds(tmp_path, capsys):
+    """``--normalise thesis`` scores a run against the range of the thesis's cells of its task
+    (RockSample(4,4): 8.57 TRPO partial to 12.82 COPOS full), so one extreme run added to a
+    report moves the min-max scale of every other run but not the thesis's; a task the thesis
+    has no cell of is a one-line error before anything is written."""
+    from guided_rl.analysis.report import aggregate_frame, normalised_scores, thesis_ranges
+    from guided_rl.cli import main
+
+    assert thesis_ranges(["RockSample(4,4)"]) == {"RockSample(4,4)": (8.57, 12.82)}
+    for seed in range(3):
+        make_run(tmp_path / "a", f"p{seed}", ROCK, "copos", "partial", seed, [8.57 + seed] * 40)
+        make_run(tmp_path / "a", f"g{seed}", ROCK, "copos", "guided", seed, [10.0 + seed] * 40)
+    make_run(tmp_path / "b", "collapse", ROCK, "recurrentppo", "partial", 0, [-100.0] * 40)
+
+    def scores(paths, normalise):
+        runs = normalised_scores(load_runs(paths), normalise)
+        return runs[runs["algo"] == "copos"].set_index("path")["score"].sort_index()
+
+    alone, joined = (
+        scores([tmp_path / "a"], "thesis"),
+        scores([tmp_path / "a", tmp_path / "b"], "thesis"),
+    )
+    pd.testing.assert_series_equal(alone, joined)
+    last40 = load_runs([tmp_path / "a"]).runs.set_index("path")["last40"].sort_index()
+    np.testing.assert_allclose(alone.to_numpy(), (last40.to_numpy() - 8.57) / (12.82 - 8.57))
+    assert not np.allclose(scores([tmp_path / "a"], "runs"), scores([tmp_path], "runs"))
+    aggregate = aggregate_frame(load_runs([tmp_path]), n_boot=50, normalise="thesis")
+    iqm_rows = aggregate[aggregate["statistic"] == "iqm"]
+    assert set(iqm_rows["normalisation"]) == {"thesis_range_per_task"}
+    report = build_report([tmp_path], tmp_path / "report", n_boot=50, normalise="thesis")
+    assert "`--normalise thesis`" in report.read_text()
+
+    make_run(tmp_path / "c", "own", "acme/Thing-v0", "copos", "partial", 0, [1.0] * 40)
+    out = tmp_path / "bad"
+    assert main(["report", str(tmp_path / "c"), "--normalise", "thesis", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "the thesis published no cell of acme/Thing" in err[0]
+    assert not out.exists()

@@ -62,15 +62,25 @@ __all__ = [
     "between_methods_frame",
     "build_report",
     "normalised_scores",
+    "thesis_ranges",
     "played_frame",
     "table_frame",
 ]
 
 OBSERVABILITIES = ("full", "partial", "noisy")
-NORMALISATION = (
-    "min-max per task over every run of that task (all algorithms and regimes): "
-    "(x - min) / (max - min), 0.5 when all runs of the task score the same"
-)
+NORMALISATIONS = {
+    "runs": (
+        "min-max per task over every run of that task (all algorithms and regimes): "
+        "(x - min) / (max - min), 0.5 when all runs of the task score the same"
+    ),
+    "thesis": (
+        "per task against the thesis's published cells of that task (every algorithm and "
+        "observability): (x - lowest) / (highest - lowest), so 0 is the thesis's worst cell "
+        "and 1 its best, whichever runs the report holds"
+    ),
+}
+"""``--normalise`` choices: how scores are put on one scale to pool tasks (never the tables)."""
+NORMALISATION_NAMES = {"runs": "minmax_per_task", "thesis": "thesis_range_per_task"}
 TABLE_COLUMNS = [
     "task",
     "algorithm",
@@ -182,15 +192,37 @@ def _against_thesis(row: dict) -> dict[str, float]:
     )  # fmt: skip
 
 
-def normalised_scores(runset: RunSet) -> pd.DataFrame:
-    """``runset.runs`` plus ``score``: each run's last-40 mean, min-max normalised per task."""
+def thesis_ranges(tasks) -> dict[str, tuple[float, float]]:
+    """``{task: (lowest, highest)}`` of the thesis's published cell means on each of
+    ``tasks`` (thesis naming), for ``--normalise thesis``.
+
+    Raises:
+        ValueError: a task has no cell in the thesis (the message names it).
+    """
+    thesis = load_thesis_results()
+    missing = sorted(set(tasks) - set(thesis["task"]))
+    if missing:
+        raise ValueError(
+            f"--normalise thesis: the thesis published no cell of {', '.join(missing)}; "
+            "use --normalise runs (min-max over the report's runs)"
+        )
+    means = thesis.groupby("task")["mean"]
+    return {task: (float(means.min()[task]), float(means.max()[task])) for task in tasks}
+
+
+def normalised_scores(runset: RunSet, normalise: str = "runs") -> pd.DataFrame:
+    """``runset.runs`` plus ``score``: each run's last-40 mean normalised per task, by the
+    ``normalise`` rule of :data:`NORMALISATIONS` (``runs``: min-max over the report's runs of
+    the task; ``thesis``: against the range of the thesis's cells, see :func:`thesis_ranges`)."""
     runs = runset.runs.copy()
     runs["score"] = np.nan
-    for _task, group in runs.groupby("task", sort=True):
+    ranges = thesis_ranges(runs["task"].unique()) if normalise == "thesis" else {}
+    for task, group in runs.groupby("task", sort=True):
         values = group["last40"].to_numpy(float)
         finite = values[np.isfinite(values)]
         if finite.size:
-            runs.loc[group.index, "score"] = minmax_normalise(values, finite.min(), finite.max())
+            low, high = ranges.get(task) or (finite.min(), finite.max())
+            runs.loc[group.index, "score"] = minmax_normalise(values, low, high)
     return runs
 
 
@@ -204,7 +236,11 @@ def _by_task(group: pd.DataFrame) -> dict[str, np.ndarray]:
 
 
 def aggregate_frame(
-    runset: RunSet, n_boot: int = N_BOOT, seed: int = 0, reference: str | None = None
+    runset: RunSet,
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    reference: str | None = None,
+    normalise: str = "runs",
 ) -> pd.DataFrame:
     """IQM per (algorithm, regime) and probability of improvement of each method over partial.
 
@@ -214,8 +250,10 @@ def aggregate_frame(
     averaged over the tasks where the algorithm has both, with a stratified-bootstrap 95% CI;
     with ``reference`` (an algorithm, e.g. ``copos``) also every other algorithm's partial
     runs and methods over the reference's partial runs (regime ``partial>COPOS partial``).
+    ``normalise`` (a key of :data:`NORMALISATIONS`) puts the tasks' scores on one scale for
+    the IQM; the probability of improvement is rank-based and does not depend on it.
     """
-    runs = normalised_scores(runset)
+    runs = normalised_scores(runset, normalise)
     runs = runs[np.isfinite(runs["score"].to_numpy(float))]
     rows = []
     groups = dict(list(runs.groupby(["algo", "regime"], sort=True)))
@@ -236,7 +274,7 @@ def aggregate_frame(
                 "n_tasks": len(scores),
                 "n_runs": len(group),
                 "tasks": ";".join(scores),
-                "normalisation": "minmax_per_task",
+                "normalisation": NORMALISATION_NAMES[normalise],
             }
         )
     # Every method that trains for a partial test against the partial baseline ("which
@@ -807,12 +845,14 @@ def _aggregate_section(
     against: pd.DataFrame,
     between: pd.DataFrame,
     reference: str | None = None,
+    normalise: str = "runs",
 ) -> list[str]:
     lines = [
         "## Aggregate across tasks",
         "",
         (
-            f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATION}. "
+            f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATIONS[normalise]} "
+            f"(`--normalise {normalise}`). "
             "The IQM (interquartile mean, the mean of the middle 50% of runs pooled over "
             "tasks) and its 95% CI come from a stratified bootstrap that resamples the seeds "
             "within each task (Agarwal et al. 2021). Groups that ran on different tasks are "
@@ -1206,6 +1246,7 @@ def build_report(
     variant: str | list[str] = "preset",
     earlier: list[str | Path] = (),
     reference: str | None = None,
+    normalise: str = "runs",
 ) -> Path:
     """Analyse the run folders under ``paths`` and write a report into the folder ``out``.
 
@@ -1235,6 +1276,10 @@ def build_report(
         reference: an algorithm (``copos``) whose partial runs every other algorithm's
             partial runs and methods face too, in the probability of improvement and the
             tests against partial (:func:`against_partial_frame`).
+        normalise: how the aggregate puts tasks on one scale, a key of
+            :data:`NORMALISATIONS`: ``runs`` (min-max over the report's runs of each task; it
+            moves with the runs a report holds) or ``thesis`` (against the range of the
+            thesis's cells of each task: the same scale in every report).
 
     Returns:
         The path of ``report.md``.
@@ -1257,10 +1302,16 @@ def build_report(
         merged = merged_summary(summary, cells)
     if reference is not None:
         reference = _reference_algo(runset.runs, reference)
+    if normalise not in NORMALISATIONS:
+        raise ValueError(f"--normalise {normalise}: expected one of {', '.join(NORMALISATIONS)}")
+    if normalise == "thesis":
+        thesis_ranges(runset.runs["task"].unique())  # a task the thesis lacks: refused here
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     table = table_frame(runset)
-    aggregate = aggregate_frame(runset, n_boot=n_boot, seed=seed, reference=reference)
+    aggregate = aggregate_frame(
+        runset, n_boot=n_boot, seed=seed, reference=reference, normalise=normalise
+    )
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
     listed = runs_frame(runset.runs, with_run=True)
@@ -1315,7 +1366,7 @@ def build_report(
     ]
     for task in sorted(runs["task"].unique()):
         lines += _task_section(task, table, runs, figures, out, escapes)
-    lines += _aggregate_section(aggregate, runs, against, between, reference)
+    lines += _aggregate_section(aggregate, runs, against, between, reference, normalise)
     lines += _played_section(runs, played)
     lines += _runs_section(runs, listed)
     if runset.excluded:
