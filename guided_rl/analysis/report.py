@@ -10,6 +10,7 @@ import json
 import math
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -68,19 +69,30 @@ __all__ = [
 ]
 
 OBSERVABILITIES = ("full", "partial", "noisy")
+
+
+class Normalisation(NamedTuple):
+    """One ``--normalise`` choice: its name in ``aggregate.csv`` and its text in report.md."""
+
+    column: str
+    text: str
+
+
 NORMALISATIONS = {
-    "runs": (
+    "runs": Normalisation(
+        "minmax_per_task",
         "min-max per task over every run of that task (all algorithms and regimes): "
-        "(x - min) / (max - min), 0.5 when all runs of the task score the same"
+        "(x - min) / (max - min), 0.5 when all runs of the task score the same",
     ),
-    "thesis": (
+    "thesis": Normalisation(
+        "thesis_range_per_task",
         "per task against the thesis's published cells of that task (every algorithm and "
         "observability): (x - lowest) / (highest - lowest), so 0 is the thesis's worst cell "
-        "and 1 its best, whichever runs the report holds"
+        "and 1 its best, whichever runs the report holds",
     ),
 }
 """``--normalise`` choices: how scores are put on one scale to pool tasks (never the tables)."""
-NORMALISATION_NAMES = {"runs": "minmax_per_task", "thesis": "thesis_range_per_task"}
+
 TABLE_COLUMNS = [
     "task",
     "algorithm",
@@ -274,7 +286,7 @@ def aggregate_frame(
                 "n_tasks": len(scores),
                 "n_runs": len(group),
                 "tasks": ";".join(scores),
-                "normalisation": NORMALISATION_NAMES[normalise],
+                "normalisation": NORMALISATIONS[normalise].column,
             }
         )
     # Every method that trains for a partial test against the partial baseline ("which
@@ -851,7 +863,7 @@ def _aggregate_section(
         "## Aggregate across tasks",
         "",
         (
-            f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATIONS[normalise]} "
+            f"Scores are each run's last-{LAST_N} mean, normalised {NORMALISATIONS[normalise].text} "
             f"(`--normalise {normalise}`). "
             "The IQM (interquartile mean, the mean of the middle 50% of runs pooled over "
             "tasks) and its 95% CI come from a stratified bootstrap that resamples the seeds "
@@ -1304,14 +1316,13 @@ def build_report(
         reference = _reference_algo(runset.runs, reference)
     if normalise not in NORMALISATIONS:
         raise ValueError(f"--normalise {normalise}: expected one of {', '.join(NORMALISATIONS)}")
-    if normalise == "thesis":
-        thesis_ranges(runset.runs["task"].unique())  # a task the thesis lacks: refused here
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    table = table_frame(runset)
+    # before the output folder: a task the thesis lacks (--normalise thesis) is refused here
     aggregate = aggregate_frame(
         runset, n_boot=n_boot, seed=seed, reference=reference, normalise=normalise
     )
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = table_frame(runset)
     figures = plot_tasks(runset, out / "figures", n_boot=n_boot, seed=seed)
     table.to_csv(out / "tables.csv", index=False)
     listed = runs_frame(runset.runs, with_run=True)

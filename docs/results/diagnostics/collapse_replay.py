@@ -37,6 +37,11 @@ ARMS = ("filter-updated", "filter-frozen", "train-normalised", "train-raw")
 CRASH = -99.0  # an episode return at or below this ended at -100
 
 
+def crash_row(returns: list[float]) -> tuple[int, int]:
+    """``(episodes, crashed)`` of one batch's finished episodes."""
+    return len(returns), int(np.sum(np.array(returns) <= CRASH))
+
+
 def play_without_updates(run: Path, update_filter: bool, updates: int, replay: int) -> list:
     """``(episodes, crashed)`` per batch of a policy that plays as in training, no gradient."""
     loaded = load(run)
@@ -54,7 +59,7 @@ def play_without_updates(run: Path, update_filter: bool, updates: int, replay: i
             action, state = model.predict(obs, state=state, episode_start=starts)
             obs, _reward, starts, infos = venv.step(action)
             returns += [info["episode"]["r"] for info in infos if "episode" in info]
-        rows.append((len(returns), int(np.sum(np.array(returns) <= CRASH))))
+        rows.append(crash_row(returns))
         if update_filter:
             observations = th.as_tensor(np.concatenate(batch)).reshape(n_steps * n_envs, -1)
             update_obs_filters(model.policy, observations)
@@ -74,8 +79,7 @@ class CrashCount(BaseCallback):
         return True
 
     def _on_rollout_end(self) -> None:
-        returns = np.array(self._returns)
-        self.rows.append((len(returns), int(np.sum(returns <= CRASH))))
+        self.rows.append(crash_row(self._returns))
         self._returns = []
 
 
