@@ -87,6 +87,14 @@ def _config(folder: Path) -> dict:
     return json.loads((folder / "config.json").read_text())
 
 
+def sb3_segments(folder: Path) -> list[Path]:
+    """The ``progress.csv`` files of SB3's logger in a run folder, oldest first: each start of
+    the process logs into its own ``sb3/from-<step>/`` (``train.run_sb3_logger``), and a
+    process starts from the latest checkpoint, so the starting steps order the segments."""
+    segments = (folder / "sb3").glob("from-*/progress.csv")
+    return sorted(segments, key=lambda path: int(path.parent.name.removeprefix("from-")))
+
+
 def _progress(folder: Path, config: dict) -> tuple[int, float | None, float | None]:
     """Steps logged, the last-40 score and the newest process's rate of one training folder
     (``config``: its config.json)."""
@@ -95,8 +103,7 @@ def _progress(folder: Path, config: dict) -> tuple[int, float | None, float | No
     row = rows[-1] if rows else {}
     step = int(_number(row.get("step")) or 0)
     last40 = _number(row.get(f"last40_{metric}"))
-    # each process logs into its own sb3/from-<step>/: the newest one is the current process
-    segments = sorted((folder / "sb3").glob("from-*/progress.csv"), key=lambda p: p.stat().st_mtime)
+    segments = sb3_segments(folder)  # the newest one is the current process's
     rate = _recent_rate(_rows(segments[-1])) if segments else None
     return step, last40, rate
 

@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from guided_rl.experiments.status import sb3_segments
+
 
 def sb3_log(run: Path) -> pd.DataFrame:
     """A run's SB3 log, its resumed segments joined (a later segment wins a repeated step)."""
-    parts = sorted(run.glob("sb3/from-*/progress.csv"), key=lambda p: int(p.parent.name[5:]))
-    log = pd.concat([pd.read_csv(p) for p in parts])
+    log = pd.concat([pd.read_csv(path) for path in sb3_segments(run)])
     log = log.drop_duplicates("time/total_timesteps", keep="last")
     return log.sort_values("time/total_timesteps").reset_index(drop=True)
 
